@@ -1,0 +1,45 @@
+"""One ``ti.init`` per process, on demand (never at import).
+
+Taichi kernels compile per process at first use, so the package initialises Taichi
+lazily from the first ``Simulation`` (or renderer) and then keeps that configuration.
+A later request for a different arch or precision resets Taichi (all fields and
+compiled kernels are dropped), which only scripts that mix settings pay for.
+"""
+from __future__ import annotations
+
+import taichi as ti
+
+_current: tuple | None = None
+
+
+def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | None = None) -> None:
+    """Initialise Taichi once for ``arch`` ('cpu' or 'gpu') and ``precision``.
+
+    Args:
+        arch: 'cpu' (default) or 'gpu' (CUDA/Vulkan/Metal, whichever Taichi finds).
+        precision: 'float64' or 'float32'; sets Taichi's default float type.
+        threads: CPU thread-pool size (None: Taichi's default).
+    """
+    global _current
+    key = (arch, precision, threads)
+    if _current == key:
+        return
+    if _current is not None:
+        ti.reset()
+    kwargs = dict(
+        arch=ti.cpu if arch == "cpu" else ti.gpu,
+        default_fp=ti.f64 if precision == "float64" else ti.f32,
+        default_ip=ti.i32,
+        log_level=ti.WARN,
+        offline_cache=True,
+        random_seed=0,
+    )
+    if threads is not None and arch == "cpu":
+        kwargs["cpu_max_num_threads"] = int(threads)
+    ti.init(**kwargs)
+    _current = key
+
+
+def current() -> tuple | None:
+    """tuple | None: the (arch, precision, threads) Taichi was initialised with."""
+    return _current

@@ -1,0 +1,103 @@
+"""Contact laws as Taichi functions, shared by every step structure (serial CPU, parallel/GPU).
+
+The pair law is LAMMPS ``pair_style gran/hooke/history`` operation for operation
+(``src/GRANULAR/pair_gran_hooke_history.cpp``; see ``shared/docs/force-law.md``), written
+for 2D (z = 0, only ω_z and τ_z), so that our trajectories agree with LAMMPS to round-off.
+For a pair (i, j) with del = x_i − x_j, r = |del|, n = del/r, δ = R_i + R_j − r > 0,
+m_eff = m_i m_j/(m_i + m_j):
+
+* normal:      F_n = (k_n δ − m_eff γ_n v_n) n
+* tangential:  ξ += v_tr Δt, then ξ −= (ξ·n) n  (history spring, projected, not rescaled);
+               F_t = −k_t ξ − m_eff γ_t v_tr,  v_tr = v_t − (R_i ω_i + R_j ω_j) ẑ × n
+* Coulomb:     |F_t| ≤ μ |k_n δ − m_eff γ_n v_n|; on the cap ξ is rescaled so that
+               −k_t ξ − m_eff γ_t v_tr equals the capped force (spring and damping together).
+* torque:      τ_i = τ_j = −R n × F_t (full radii as lever arms).
+
+The plate law (surface system) is the same tangential law against an infinitely heavy
+plate (m_eff = m) with a fixed normal load m g.
+"""
+import taichi as ti
+
+vec2 = ti.math.vec2
+
+
+@ti.func
+def pair_force(d: vec2, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec2,
+               kn, kt, gamma_n, gamma_t, mu, dt, update_history: ti.i32, friction: ti.template()):
+    """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²).
+
+    Args:
+        d: del = x_i − x_j (minimum image).
+        vi, vj, wi, wj: velocities and ω_z (half-step values inside a step).
+        ri, rj, mi, mj: radii and masses.
+        xi: the stored tangential history ξ of the pair (owner i's sign convention).
+        update_history: 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
+        friction: static; False drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too).
+
+    Returns:
+        (F, tor3, xi_new): force on i (−F on j), τ_z contribution per unit radius
+        (τ_i −= R_i·tor3, τ_j −= R_j·tor3), and the updated history.
+    """
+    rsq = d.dot(d)
+    r = ti.sqrt(rsq)
+    rinv = 1.0 / r
+    rsqinv = 1.0 / rsq
+    vr = vi - vj
+    vnnr = vr[0] * d[0] + vr[1] * d[1]
+    meff = mi * mj / (mi + mj)
+    damp = meff * gamma_n * vnnr * rsqinv
+    ccel = kn * (ri + rj - r) * rinv - damp
+    fs = vec2(0.0, 0.0)
+    tor3 = 0.0 * r
+    xi_new = xi
+    if ti.static(friction):
+        vn = vec2(d[0] * vnnr * rsqinv, d[1] * vnnr * rsqinv)
+        vt = vr - vn
+        wr3 = (ri * wi + rj * wj) * rinv
+        # LAMMPS: vtr1 = vt1 - (delz*wr2 - dely*wr3), vtr2 = vt2 - (delx*wr3 - delz*wr1), z terms are 0.
+        vtr = vec2(vt[0] + d[1] * wr3, vt[1] - d[0] * wr3)
+        if update_history:
+            xi_new = xi_new + vtr * dt
+        shrmag = ti.sqrt(xi_new.dot(xi_new))
+        rsht = (xi_new[0] * d[0] + xi_new[1] * d[1]) * rsqinv
+        if update_history:
+            xi_new = xi_new - rsht * d
+        fs = -(kt * xi_new + meff * gamma_t * vtr)
+        fsmag = ti.sqrt(fs.dot(fs))
+        fn = mu * ti.abs(ccel * r)
+        if fsmag > fn:
+            if shrmag != 0.0:
+                xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
+                fs = fs * (fn / fsmag)
+            else:
+                fs = vec2(0.0, 0.0)
+        tor3 = rinv * (d[0] * fs[1] - d[1] * fs[0])
+    force = vec2(d[0] * ccel + fs[0], d[1] * ccel + fs[1])
+    return force, tor3, xi_new
+
+
+@ti.func
+def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti.i32):
+    """Tangential plate contact of one particle (surface system), updating its history.
+
+    The plate is infinitely heavy (m_eff = m) and carries the normal load N = m g, so
+    the Coulomb limit is μ_s m g. In 2D ω_z does not move the bottom contact point: the
+    plate resists sliding only. Same increment/cap/rescale rules as :func:`pair_force`.
+
+    Returns:
+        (F, xi_new): the plate force on the particle and the updated history.
+    """
+    xi_new = xi
+    if update_history:
+        xi_new = xi + v * dt
+    shrmag = ti.sqrt(xi_new.dot(xi_new))
+    fs = -(kt * xi_new + m * gamma_t * v)
+    fsmag = ti.sqrt(fs.dot(fs))
+    fn = mu * m * g
+    if fsmag > fn:
+        if shrmag != 0.0:
+            xi_new = (fn / fsmag) * (xi_new + m * gamma_t * v / kt) - m * gamma_t * v / kt
+            fs = fs * (fn / fsmag)
+        else:
+            fs = vec2(0.0, 0.0)
+    return fs, xi_new

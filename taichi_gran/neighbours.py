@@ -1,0 +1,149 @@
+"""Neighbour structure: a cell grid and a half Verlet list that carries the contact history.
+
+Each particle i owns the pairs (i, j) with j > i (by internal index) whose distance is at
+most R_i + R_j + skin (LAMMPS's granular "size" list). The list entry holds the partner j
+and that pair's tangential history ξ, so the per-particle list *is* the fixed-capacity
+contact-history table: capacity K entries per particle. The list is rebuilt, inside the
+step kernel, only when some particle has moved more than skin/2 since the last build
+(LAMMPS ``neigh_modify every 1 delay 0 check yes``); then positions are wrapped into the
+box (image counts updated), particles are binned into cells of side ≥ the largest cutoff,
+the new list is built and each pair's history is carried over from the old list.
+
+If a particle would need more than K entries, the build stops and reports the capacity it
+needs; the simulation then restores the state and reruns with a larger table (nothing is
+silently dropped).
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+vec2 = ti.math.vec2
+
+
+def capacity_bound(radii, skin):
+    """int: a safe half-list capacity K from geometry.
+
+    A particle of radius R sees partners (radius ≥ R_min) with centres within
+    R + R' + skin. Disks that barely overlap fill that annulus at most at the hexagonal
+    density, so the count is bounded by the annulus area over the area per smallest disk
+    at φ = 0.9069. Returns that full-list bound (which the half list cannot exceed) plus
+    a margin of 2.
+    """
+    rmin, rmax = float(np.min(radii)), float(np.max(radii))
+    outer = rmax + rmax + skin + rmin  # farthest partner edge from the centre
+    area = math.pi * (outer ** 2 - rmax ** 2)
+    per_disk = math.pi * rmin ** 2 / 0.9069
+    return int(math.ceil(area / per_disk)) + 2
+
+
+def grid_shape(box, cutoff):
+    """(n_x, n_y): cells per side, each at least the largest pair cutoff wide."""
+    return max(1, int(box[0] // cutoff)), max(1, int(box[1] // cutoff))
+
+
+@ti.func
+def min_image(d: vec2, lx, ly) -> vec2:
+    """Minimum-image displacement in the periodic box."""
+    return vec2(d[0] - lx * ti.round(d[0] / lx), d[1] - ly * ti.round(d[1] / ly))
+
+
+@ti.func
+def wrap_into_box(x: ti.template(), image: ti.template(), n: ti.i32, lx, ly):
+    """Wrap positions into [0, L) and count images (LAMMPS ``domain->pbc``, rebuild steps only)."""
+    for i in range(n):
+        for a in ti.static(range(2)):
+            side = lx if a == 0 else ly
+            if x[i, a] < 0.0:
+                x[i, a] += side
+                image[i, a] -= 1
+            if x[i, a] >= side:
+                x[i, a] -= side
+                image[i, a] += 1
+            if x[i, a] >= side:  # x in (-ulp, 0) wrapped onto L itself
+                x[i, a] = 0.0
+
+
+@ti.func
+def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template(), radius: ti.template(),
+                    nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
+                    new_count: ti.template(), new_j: ti.template(), new_hist: ti.template(),
+                    cell_start: ti.template(), cell_cursor: ti.template(), cell_items: ti.template(),
+                    cell_of: ti.template(),
+                    n: ti.i32, lx, ly, skin, ncx: ti.i32, ncy: ti.i32) -> ti.i32:
+    """Rebuild the half list (serial). Returns 0, or the capacity needed if K was too small.
+
+    On overflow nothing of the old list is changed (the new list is built in scratch
+    arrays and only copied back on success), so the caller can grow K and retry.
+    """
+    cap = nb_j.shape[1]
+    wrap_into_box(x, image, n, lx, ly)
+    # Counting sort of particles into cells (cell_start is a prefix sum of size ncx*ncy+1).
+    ncell = ncx * ncy
+    for c in range(ncell + 1):
+        cell_start[c] = 0
+    for i in range(n):
+        cx = ti.min(ti.cast(x[i, 0] / lx * ncx, ti.i32), ncx - 1)
+        cy = ti.min(ti.cast(x[i, 1] / ly * ncy, ti.i32), ncy - 1)
+        c = cy * ncx + cx
+        cell_of[i] = c
+        cell_start[c + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    for c in range(ncell):
+        cell_cursor[c] = cell_start[c]
+    for i in range(n):
+        c = cell_of[i]
+        cell_items[cell_cursor[c]] = i
+        cell_cursor[c] += 1
+    # Neighbour search over the 3×3 block of cells (fewer when a side has < 3 cells).
+    needed = 0
+    spanx = ti.min(3, ncx)
+    spany = ti.min(3, ncy)
+    for i in range(n):
+        new_count[i] = 0
+    for i in range(n):
+        ci = cell_of[i]
+        cx = ci % ncx
+        cy = ci // ncx
+        cnt = 0
+        for oy in range(spany):
+            ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
+            for ox in range(spanx):
+                nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
+                c = ny * ncx + nx
+                for p in range(cell_start[c], cell_start[c + 1]):
+                    j = cell_items[p]
+                    if j > i:
+                        d = min_image(vec2(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]), lx, ly)
+                        cut = radius[i] + radius[j] + skin
+                        if d.dot(d) <= cut * cut:
+                            if cnt < cap:
+                                new_j[i, cnt] = j
+                                new_hist[i, cnt, 0] = 0.0
+                                new_hist[i, cnt, 1] = 0.0
+                            cnt += 1
+        new_count[i] = cnt
+        needed = ti.max(needed, cnt)
+    overflow = 0
+    if needed > cap:
+        overflow = needed
+    else:
+        # Carry each pair's history over from the old list (owner is always the lower index).
+        for i in range(n):
+            for k in range(new_count[i]):
+                j = new_j[i, k]
+                for q in range(nb_count[i]):
+                    if nb_j[i, q] == j:
+                        new_hist[i, k, 0] = nb_hist[i, q, 0]
+                        new_hist[i, k, 1] = nb_hist[i, q, 1]
+        for i in range(n):
+            nb_count[i] = new_count[i]
+            for k in range(new_count[i]):
+                nb_j[i, k] = new_j[i, k]
+                nb_hist[i, k, 0] = new_hist[i, k, 0]
+                nb_hist[i, k, 1] = new_hist[i, k, 1]
+            x_ref[i, 0] = x[i, 0]
+            x_ref[i, 1] = x[i, 1]
+    return overflow

@@ -1,0 +1,408 @@
+"""The facade: ``Simulation(scene).run(cycles)``.
+
+A :class:`Simulation` owns one :class:`~taichi_gran.state.State` and advances it with the
+step kernels of :mod:`taichi_gran.integrate`. The time loop of :meth:`Simulation.run`:
+
+1. If the state has no forces yet (a fresh initial state), a setup evaluation builds the
+   neighbour list and computes forces at (x₀, v₀) without a history increment, as LAMMPS's
+   ``Verlet::setup``. A restored checkpoint has its forces and skips this.
+2. The frame writer stores the initial state as frame 0 of a new file.
+3. Repeat in chunks of one frame interval (by default one driving period, so frames are
+   stroboscopic): snapshot the state, run the chunk in one kernel launch (every step:
+   half kick and drift, list rebuild if some particle moved > skin/2, forces, drag,
+   plate, drive, half kick), then
+
+   * contact-history table too small → restore the snapshot, grow the table, rerun
+     the chunk (same result as if it had been large enough);
+   * non-finite or runaway velocity, or an overlap above ``max_overlap`` × radius →
+     stop with :class:`SimulationError` naming the step and particle id; every frame
+     written before it stays in the file and its status says ``failed``;
+   * otherwise write the frame (and tracer samples) and go on.
+4. At the end: checkpoint (the complete state), status ``complete``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import integrate as K
+from ._taichi import ensure_init
+from .neighbours import grid_shape
+from .scene import Scene, SceneError
+from .state import INERTIA, State
+from .storage import RunWriter, open_run
+
+
+class SimulationError(RuntimeError):
+    """A run stopped on a numerical failure (names the step and particle)."""
+
+
+def stability_limits(scene: Scene) -> dict[str, float]:
+    """Largest stable Δt of each term, from the scene's parameters (velocity-Verlet).
+
+    * contact (undamped spring, normal or tangential mode): Δt < 2/ω₀, ω₀² = k_n/m_eff,
+      tangential ω² = k_t/((2/7) m_eff) for spheres with I = 0.4 m R²;
+    * Stokes drag with the half-step velocity: Δt γ_v/m < 2;
+    * plate: tangential spring ω² = k_t/m, damping Δt γ_t < 2.
+
+    Returns:
+        dict: term name → limit.
+    """
+    sp = scene["species"]
+    masses = [sphere_mass_scalar(s["radius"], s["density"]) for s in sp]
+    c = scene["contact"]
+    meff = min(a * b / (a + b) for a in masses for b in masses)
+    lim = {"contact normal": 2.0 / math.sqrt(c["kn"] / meff)}
+    if c["mu"] > 0 and c["kt"] > 0:
+        lim["contact tangential"] = 2.0 / math.sqrt(c["kt"] / (2.0 / 7.0 * meff))
+    for s, m in zip(sp, masses):
+        if s["drag"] > 0:
+            lim[f"drag on {s['name']}"] = 2.0 * m / s["drag"]
+    pl = scene["plate"]
+    if pl is not None:
+        for s, m in zip(sp, masses):
+            if s["plate"]:
+                if pl["kt"] > 0:
+                    lim[f"plate spring on {s['name']}"] = 2.0 / math.sqrt(pl["kt"] / m)
+                if pl["gamma_t"] > 0:
+                    lim["plate damping"] = 2.0 / pl["gamma_t"]
+    return lim
+
+
+def sphere_mass_scalar(radius: float, density: float) -> float:
+    return density * (4.0 * math.pi / 3.0 * radius * radius * radius)
+
+
+def initial_state(scene: Scene) -> State:
+    """The scene's initial state: a packing at φ, a LAMMPS data file or a run-file frame."""
+    ini, sysc, species = scene["initial"], scene["system"], scene["species"]
+    skin = scene["integration"]["skin"]
+    dtype = np.float64 if scene["integration"]["precision"] == "float64" else np.float32
+    cap = scene["integration"]["neighbor_capacity"]
+    rmax = max(s["radius"] for s in species)
+    cutoff = 2 * rmax + skin
+    if ini["source"] == "packing":
+        from .packing import make_packing
+
+        n = sysc["n"]
+        counts = [int(math.floor(n * s["fraction"] + 0.5)) for s in species]
+        counts[-1] = n - sum(counts[:-1])
+        if min(counts) < 0:
+            raise SceneError(f"species fractions {[s['fraction'] for s in species]} do not fit system.n = {n}")
+        spec = np.repeat(np.arange(len(species)), counts)
+        radius = np.array([species[k]["radius"] for k in spec], dtype=np.float64)
+        density = np.array([species[k]["density"] for k in spec], dtype=np.float64)
+        if sysc["box"] is not None:
+            box = tuple(sysc["box"])
+        else:
+            area = float(np.sum(np.pi * radius ** 2)) / sysc["phi"]
+            lx = math.sqrt(area / sysc["aspect"])
+            box = (lx, area / lx)
+        _check_box(box, cutoff)
+        x = make_packing(radius, box, seed=sysc["seed"], overlap_tol=ini["overlap_tol"])
+        image = np.zeros((n, 2), np.int64)
+        v = np.zeros((n, 2))
+        w = np.zeros(n)
+    elif ini["source"] == "lammps":
+        from .lammps_io import read_data
+
+        d = read_data(ini["path"])
+        spec = d.types - 1
+        if spec.max() >= len(species):
+            raise SceneError(f"initial.path = {ini['path']}: atom type {spec.max() + 1} has no species "
+                             f"(the scene defines {len(species)})")
+        for k, s in enumerate(species):
+            rk = d.radius[spec == k]
+            if len(rk) and not np.allclose(rk, s["radius"], rtol=1e-12, atol=0):
+                raise SceneError(f"species[{k}].radius = {s['radius']}: the LAMMPS file has radius "
+                                 f"{rk[0]} for type {k + 1}")
+        box = tuple(float(h - l) for l, h in zip(d.box_lo, d.box_hi))
+        _check_box(box, cutoff)
+        x = np.asarray(d.x, np.float64) - np.asarray(d.box_lo)[None, :] if np.any(d.box_lo) else d.x
+        image, radius, density = d.image, d.radius, d.density
+        v, w = d.v, d.omega
+    else:
+        with open_run(ini["path"]) as h:
+            part = h["particles/all"]
+            nf = part["position/value"].shape[0]
+            fr = ini["frame"]
+            if not -nf <= fr < nf:
+                raise SceneError(f"initial.frame = {fr}: {ini['path']} has {nf} frames (0..{nf - 1}, or -1)")
+            xu = part["position/value"][fr]
+            v, w = part["velocity/value"][fr], part["angular_velocity/value"][fr]
+            radius, spec = part["radius"][...], part["species"][...]
+            box = tuple(float(b) for b in part["box/edges"][...])
+        _check_box(box, cutoff)
+        if spec.max() >= len(species):
+            raise SceneError(f"initial.path = {ini['path']}: species {spec.max()} has no entry in the scene")
+        density = np.array([species[k]["density"] for k in spec], dtype=np.float64)
+        image = np.floor(xu / np.array(box)).astype(np.int64)
+        x = xu - image * np.array(box)
+        x = np.where(x >= np.array(box), 0.0, x)
+    if ini["velocity"] == "zero":
+        v, w = np.zeros((len(radius), 2)), np.zeros(len(radius))
+    return State.from_id_order(box, x, image, v, w, radius, density, spec, cutoff, dtype=dtype, capacity=cap,
+                               skin=skin)
+
+
+def _check_box(box, cutoff):
+    if min(box) <= 2 * cutoff:
+        raise SceneError(f"system.box = [{box[0]:g}, {box[1]:g}]: each side must exceed 2 x (2 R_max + skin) "
+                         f"= {2 * cutoff:g} (minimum image)")
+
+
+class Simulation:
+    """One system and its time loop (see the module docstring for the order of a step).
+
+    Args:
+        scene: a :class:`~taichi_gran.scene.Scene` (or a path to a YAML scene file).
+        state: start from this state instead of the scene's ``initial`` section.
+
+    Raises:
+        SceneError: invalid scene, or Δt above ``dt_safety`` × the stability limit
+            (unless ``integration.allow_unstable_dt``).
+    """
+
+    def __init__(self, scene: Scene | str | Path, state: State | None = None):
+        if not isinstance(scene, Scene):
+            scene = Scene.from_yaml(scene)
+        self.scene = scene
+        integ = scene["integration"]
+        ensure_init(scene["engine"]["arch"], integ["precision"], scene["engine"]["threads"])
+        self._check_dt()
+        self.state = state if state is not None else initial_state(scene)
+        st = self.state
+        tracers = scene["output"]["tracers"]
+        bad = [t for t in tracers if t >= st.n]
+        if bad:
+            raise SceneError(f"output.tracers = {tracers}: ids {bad} do not exist (N = {st.n})")
+        self._tracer_ids = np.asarray(tracers, dtype=np.int64)
+        self._prepare()
+        self.rebuilds = 0
+        self.wall_time = 0.0
+
+    # ------------------------------------------------------------------ set-up
+    def _check_dt(self):
+        integ = self.scene["integration"]
+        lim = stability_limits(self.scene)
+        term, limit = min(lim.items(), key=lambda kv: kv[1])
+        self.dt_limit = limit
+        if integ["dt"] > integ["dt_safety"] * limit and not integ["allow_unstable_dt"]:
+            raise SceneError(
+                f"integration.dt = {integ['dt']:g}: above dt_safety ({integ['dt_safety']:g}) x the stability "
+                f"limit {limit:.4g} set by {term}; lower dt, or set integration.allow_unstable_dt: true")
+
+    def _prepare(self):
+        sc, st = self.scene, self.state
+        fl = st.dtype
+        sp = sc["species"]
+        dt = sc["integration"]["dt"]
+        self.dt = dt
+        # per particle, from the species (internal order)
+        self._drag = np.array([sp[k]["drag"] for k in st.species], dtype=fl)
+        self._driven = np.array([int(sp[k]["driven"]) for k in st.species], dtype=np.int32)
+        self._plate_on = np.array([int(sp[k]["plate"]) for k in st.species], dtype=np.int32)
+        m = st.mass.astype(np.float64)
+        r = st.radius.astype(np.float64)
+        dtf = 0.5 * dt
+        self._hdtm = (dtf / m).astype(fl)  # LAMMPS dtfm = dtf / rmass
+        self._hdti = ((dtf / INERTIA) / (r * r * m)).astype(fl)  # dtirotate = dtfrotate / (r r m)
+        c, pl = sc["contact"], sc["plate"] or {}
+        integ = sc["integration"]
+        p = np.zeros(K.N_PARAMS, dtype=fl)
+        p[K.P_LX], p[K.P_LY] = st.box
+        p[K.P_DT], p[K.P_SKIN] = dt, integ["skin"]
+        p[K.P_KN], p[K.P_KT], p[K.P_GN], p[K.P_GT], p[K.P_MU] = c["kn"], c["kt"], c["gamma_n"], c["gamma_t"], c["mu"]
+        if pl:
+            p[K.P_PKT], p[K.P_PGT], p[K.P_PMU], p[K.P_PG] = pl["kt"], pl["gamma_t"], pl["mu"], pl["g"]
+        p[K.P_MAXOVL] = integ["max_overlap"]
+        # a particle faster than this crosses a contact's overlap range in a few steps
+        p[K.P_VMAX] = 0.1 * min(sc["species"][k]["radius"] for k in range(len(sp))) / dt
+        self._params = p
+        self._F0 = float(sc["drive"]["F0"])
+        self._omega = float(sc["drive"]["omega"])
+        rmax = float(np.max(st.radius))
+        self._ncx, self._ncy = grid_shape(st.box, 2 * rmax + integ["skin"])
+        n = st.n
+        ncell = self._ncx * self._ncy
+        self._cell_start = np.zeros(ncell + 1, np.int32)
+        self._cell_cursor = np.zeros(ncell, np.int32)
+        self._cell_items = np.zeros(n, np.int32)
+        self._cell_of = np.zeros(n, np.int32)
+        self._alloc_scratch()
+        self._stats = np.zeros(8, np.int64)
+        self.flags = dict(
+            friction=int(c["mu"] > 0),
+            use_drag=int(bool(np.any(self._drag > 0))),
+            use_drive=int(self._F0 != 0 and bool(np.any(self._driven))),
+            use_plate=int(bool(np.any(self._plate_on))),
+        )
+        self._euler = int(integ["integrator"] == "euler")
+        self._tracer_internal = np.array([int(np.nonzero(st.tag == t)[0][0]) for t in self._tracer_ids],
+                                         dtype=np.int32)
+
+    def _alloc_scratch(self):
+        st = self.state
+        self._new_count = np.zeros(st.n, np.int32)
+        self._new_j = np.zeros_like(st.nb_j)
+        self._new_hist = np.zeros_like(st.nb_hist)
+
+    def _grow(self, needed):
+        self.state.grow_capacity(needed)
+        self._alloc_scratch()
+
+    def _common_args(self):
+        st = self.state
+        return (st.x, st.image, st.x_ref, st.v, st.w, st.f, st.tq, st.radius, st.mass)
+
+    def _list_args(self):
+        st = self.state
+        return (st.nb_count, st.nb_j, st.nb_hist, self._new_count, self._new_j, self._new_hist,
+                self._cell_start, self._cell_cursor, self._cell_items, self._cell_of)
+
+    def setup(self) -> None:
+        """Build the neighbour list and compute forces at (x, v) without a history increment."""
+        st = self.state
+        while True:
+            self._stats[:] = 0
+            K.setup_forces(*self._common_args(), self._drag, self._driven, self._plate_on, st.plate_hist,
+                           *self._list_args(), self._params, self._stats, st.step, self.dt, self._F0, self._omega,
+                           self._ncx, self._ncy, self.flags["friction"], self.flags["use_drag"],
+                           self.flags["use_drive"], self.flags["use_plate"])
+            if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
+                self._grow(int(self._stats[K.ST_NEEDED]))
+                continue
+            break
+        self.rebuilds += int(self._stats[K.ST_REBUILDS])
+        self._raise_on_error(None)
+        st.forces_valid = True
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, nsteps: int, tracer_buf: np.ndarray | None = None) -> None:
+        """Advance ``nsteps`` steps in one kernel launch (growing the history table if needed)."""
+        st = self.state
+        if not st.forces_valid:
+            self.setup()
+        use_tr = int(tracer_buf is not None)
+        tr_ids = self._tracer_internal if use_tr else np.zeros(1, np.int32)
+        buf = tracer_buf if use_tr else np.zeros((1, 1, 4), st.dtype)
+        while True:
+            snap = st.snapshot()
+            self._stats[:] = 0
+            t0 = time.perf_counter()
+            K.advance(*self._common_args(), self._hdtm, self._hdti, self._drag, self._driven, self._plate_on,
+                      st.plate_hist, *self._list_args(), tr_ids, buf, self._params, self._stats,
+                      st.step, int(nsteps), self.dt, self._F0, self._omega, self._ncx, self._ncy,
+                      self.flags["friction"], self.flags["use_drag"], self.flags["use_drive"],
+                      self.flags["use_plate"], use_tr, self._euler)
+            self.wall_time += time.perf_counter() - t0
+            if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
+                st.restore(snap)
+                self._grow(int(self._stats[K.ST_NEEDED]))
+                continue
+            break
+        done = int(self._stats[K.ST_STEPS])
+        st.step += done
+        self.rebuilds += int(self._stats[K.ST_REBUILDS])
+        self._raise_on_error(done)
+
+    def _raise_on_error(self, done):
+        code = int(self._stats[K.ST_ERROR])
+        if code == K.ERR_NONE:
+            return
+        step = int(self._stats[K.ST_ERR_STEP])
+        pid = int(self.state.tag[int(self._stats[K.ST_ERR_PARTICLE])])
+        what = {K.ERR_NONFINITE: "non-finite velocity (NaN/inf)",
+                K.ERR_SPEED: f"speed above {self._params[K.P_VMAX]:.4g} (0.1 R_min per step)",
+                K.ERR_OVERLAP: f"overlap above {self._params[K.P_MAXOVL]:g} x the smaller radius"}[code]
+        raise SimulationError(f"step {step}: {what} at particle id {pid}; the run is unstable "
+                              f"(dt = {self.dt:g}, stability limit {self.dt_limit:.4g})")
+
+    # ------------------------------------------------------------------ the run
+    def run(self, cycles: int | None = None, steps: int | None = None, out: str | Path | None = None,
+            overwrite: bool = False, progress: bool = False, append: bool = False) -> Path | None:
+        """Run for ``cycles`` driving periods (or ``steps`` steps), writing frames to ``out``.
+
+        Args:
+            cycles: driving periods to run (default: the scene's ``output.cycles``).
+            steps: run this many steps instead (need not be a whole number of frames).
+            out: run-file path (None: run without writing).
+            overwrite: replace an existing file at ``out``.
+            progress: show a progress bar (cycles done, cycles/s, time left) on stderr.
+            append: continue an existing run file (resume from its checkpoint).
+
+        Returns:
+            Path | None: the run file.
+
+        Raises:
+            SimulationError: the run blew up (the file keeps every frame before it).
+        """
+        sc = self.scene
+        spc = sc.steps_per_cycle
+        spf = spc // sc["output"]["frames_per_cycle"]
+        if steps is None:
+            steps = spc * (sc["output"]["cycles"] if cycles is None else int(cycles))
+        st = self.state
+        writer = None
+        if out is not None:
+            writer = RunWriter(out, sc, st, spf, self._tracer_ids, overwrite=overwrite, append=append)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=steps / spc, unit="cycle", file=sys.stderr, dynamic_ncols=True,
+                       bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} cycles [{elapsed}<{remaining}, {rate_fmt}]")
+        status = "complete"
+        try:
+            if not st.forces_valid:
+                self.setup()
+            if writer is not None and not append:
+                writer.append_frame(st, self.dt)
+            end = st.step + steps
+            checkpoint_every = 100
+            nframes = 0
+            while st.step < end:
+                n = min(spf - st.step % spf, end - st.step)
+                buf = np.zeros((n, len(self._tracer_ids), 4), st.dtype) if len(self._tracer_ids) else None
+                s0 = st.step
+                try:
+                    self.advance(n, buf)
+                finally:
+                    if writer is not None and buf is not None and st.step > s0:
+                        writer.append_tracers(np.arange(s0 + 1, st.step + 1), buf[: st.step - s0], self.dt)
+                if writer is not None and st.step % spf == 0:
+                    writer.append_frame(st, self.dt)
+                    nframes += 1
+                    if sc["output"]["checkpoint"] and nframes % checkpoint_every == 0:
+                        writer.write_checkpoint(st)
+                if bar is not None:
+                    bar.update(n / spc)
+            if writer is not None and sc["output"]["checkpoint"]:
+                writer.write_checkpoint(st)
+        except SimulationError as e:
+            status = f"failed: {e}"
+            raise
+        except BaseException as e:  # KeyboardInterrupt included: the file must not look complete
+            status = f"failed: {type(e).__name__}: {e}"
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            if writer is not None:
+                writer.close(status)
+        return Path(out) if out is not None else None
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path) -> "Simulation":
+        """Continue a run file from its checkpoint: same scene, bit-identical state."""
+        with open_run(path) as h:
+            if "checkpoint" not in h:
+                raise SceneError(f"{path}: has no checkpoint (written with output.checkpoint: false?)")
+            scene = Scene(__import__("yaml").safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]),
+                          source=str(path))
+            state = State.from_group(h["checkpoint"])
+        return cls(scene, state=state)

@@ -1,0 +1,203 @@
+"""The complete dynamic state of one system, in one place.
+
+Everything the step kernels read or write lives here as NumPy arrays (handed to Taichi
+as ndarrays without copies on the CPU): positions wrapped into the box with image counts,
+velocities, ω_z, forces and torques of the last step, the neighbour list with its
+contact history, the list's reference positions, the plate histories and the step
+counter. :meth:`State.snapshot` / :meth:`State.restore` and the checkpoint group of a run
+file hold exactly these arrays, so a resumed run continues bit for bit.
+
+Particles are kept in a spatially sorted internal order (better cache use, see
+``shared/docs/taichi-cpu-notes.md``); ``tag[k]`` is the id (index in the initial state)
+of internal particle k, and every output is written in id order.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .neighbours import capacity_bound
+
+#: LAMMPS ``fix nve/sphere`` moment of inertia factor: I = 0.4 m R² (``INERTIA``).
+INERTIA = 0.4
+
+DYNAMIC = ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_hist", "plate_hist")
+STATIC = ("tag", "species", "radius", "mass")
+
+
+def sphere_mass(radius: np.ndarray, density: np.ndarray) -> np.ndarray:
+    """m = ρ (4π/3) R³, in the operation order of LAMMPS ``atom_vec_sphere`` (also in 2D)."""
+    return density * (4.0 * math.pi / 3.0 * radius * radius * radius)
+
+
+class State:
+    """Arrays of one system (internal, spatially sorted order; see module docstring).
+
+    Attributes:
+        box (tuple[float, float]): L_x, L_y; the box is [0, L_x) × [0, L_y).
+        step (int): time steps done since the start of the run's time axis.
+        forces_valid (bool): f and τ hold the forces of the current state (after a step
+            or a restore); otherwise the next run starts with a setup force evaluation.
+    """
+
+    def __init__(self, box, x, image, v, w, radius, mass, species, tag, dtype=np.float64, capacity=None,
+                 skin=0.3):
+        n = len(radius)
+        self.box = (float(box[0]), float(box[1]))
+        self.dtype = np.dtype(dtype)
+        fl = self.dtype
+        self.x = np.ascontiguousarray(x, dtype=fl).reshape(n, 2)
+        self.image = np.ascontiguousarray(image, dtype=np.int32).reshape(n, 2)
+        self.v = np.ascontiguousarray(v, dtype=fl).reshape(n, 2)
+        self.w = np.ascontiguousarray(w, dtype=fl).reshape(n)
+        self.radius = np.ascontiguousarray(radius, dtype=fl)
+        self.mass = np.ascontiguousarray(mass, dtype=fl)
+        self.species = np.ascontiguousarray(species, dtype=np.int32)
+        self.tag = np.ascontiguousarray(tag, dtype=np.int64)
+        self.f = np.zeros((n, 2), fl)
+        self.tq = np.zeros(n, fl)
+        self.x_ref = self.x.copy()
+        self.plate_hist = np.zeros((n, 2), fl)
+        cap = int(capacity) if capacity else capacity_bound(self.radius, skin)
+        self.nb_count = np.zeros(n, np.int32)
+        self.nb_j = np.zeros((n, cap), np.int32)
+        self.nb_hist = np.zeros((n, cap, 2), fl)
+        self.step = 0
+        self.forces_valid = False
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_id_order(cls, box, x_wrapped, image, v, w, radius, density, species, cutoff, dtype=np.float64,
+                      capacity=None, skin=0.3):
+        """Build a state from arrays in id order, sorting particles by grid cell.
+
+        Args:
+            box: (L_x, L_y).
+            x_wrapped: (N, 2) positions inside the box; ``image`` (N, 2) their image counts.
+            v, w: (N, 2) velocities and (N,) ω_z.
+            radius, density, species: per particle.
+            cutoff: the cell side used for the spatial sort (the largest pair cutoff).
+        """
+        x_wrapped = np.asarray(x_wrapped, dtype=np.float64)
+        lx, ly = box
+        ncx, ncy = max(1, int(lx // cutoff)), max(1, int(ly // cutoff))
+        cx = np.minimum((x_wrapped[:, 0] / lx * ncx).astype(np.int64), ncx - 1)
+        cy = np.minimum((x_wrapped[:, 1] / ly * ncy).astype(np.int64), ncy - 1)
+        # serpentine rows keep consecutive particles neighbours across row ends too
+        cx = np.where(cy % 2 == 1, ncx - 1 - cx, cx)
+        order = np.argsort(cy * ncx + cx, kind="stable")
+        mass = sphere_mass(np.asarray(radius, np.float64), np.asarray(density, np.float64))
+        return cls(box, x_wrapped[order], np.asarray(image)[order], np.asarray(v)[order], np.asarray(w)[order],
+                   np.asarray(radius)[order], mass[order], np.asarray(species)[order], order, dtype=dtype,
+                   capacity=capacity, skin=skin)
+
+    @property
+    def n(self) -> int:
+        """int: number of particles."""
+        return len(self.radius)
+
+    @property
+    def capacity(self) -> int:
+        """int: entries per particle of the neighbour/contact-history table."""
+        return self.nb_j.shape[1]
+
+    def grow_capacity(self, needed: int) -> None:
+        """Enlarge the contact-history table to hold ``needed`` entries (+25 %), keeping its content."""
+        cap = max(needed + 2, int(math.ceil(1.25 * needed)))
+        nb_j = np.zeros((self.n, cap), np.int32)
+        nb_hist = np.zeros((self.n, cap, 2), self.dtype)
+        k = self.capacity
+        nb_j[:, :k] = self.nb_j
+        nb_hist[:, :k] = self.nb_hist
+        self.nb_j, self.nb_hist = nb_j, nb_hist
+
+    # ------------------------------------------------------------------ views in id order
+    def _by_id(self, a):
+        out = np.empty_like(a)
+        out[self.tag] = a
+        return out
+
+    def unwrapped_positions(self) -> np.ndarray:
+        """np.ndarray: (N, 2) float64 unwrapped positions x + image·L, in id order."""
+        x = self.x.astype(np.float64) + self.image * np.array(self.box)
+        return self._by_id(x)
+
+    def velocities(self) -> np.ndarray:
+        """np.ndarray: (N, 2) velocities in id order."""
+        return self._by_id(self.v.astype(np.float64))
+
+    def angular_velocities(self) -> np.ndarray:
+        """np.ndarray: (N,) ω_z in id order."""
+        return self._by_id(self.w.astype(np.float64))
+
+    def radii(self) -> np.ndarray:
+        """np.ndarray: (N,) radii in id order."""
+        return self._by_id(self.radius.astype(np.float64))
+
+    def species_by_id(self) -> np.ndarray:
+        """np.ndarray: (N,) species index in id order."""
+        return self._by_id(self.species)
+
+    def contact_pairs(self):
+        """Touching pairs and their history, in ids.
+
+        Returns:
+            (ids (M, 2), xi (M, 2)): each touching pair once (owner first) and its ξ in the
+            owner's sign convention (del = x_owner − x_partner).
+        """
+        lx, ly = self.box
+        pairs, hist = [], []
+        for i in range(self.n):
+            for k in range(self.nb_count[i]):
+                j = self.nb_j[i, k]
+                d = self.x[i].astype(np.float64) - self.x[j]
+                d -= np.array([lx, ly]) * np.round(d / np.array([lx, ly]))
+                if d @ d < (self.radius[i] + self.radius[j]) ** 2:
+                    pairs.append((self.tag[i], self.tag[j]))
+                    hist.append(self.nb_hist[i, k].astype(np.float64))
+        return np.array(pairs, dtype=np.int64).reshape(-1, 2), np.array(hist).reshape(-1, 2)
+
+    # ------------------------------------------------------------------ snapshot / restore
+    def snapshot(self) -> dict:
+        """dict: copies of every dynamic array plus the step counter (exact, for restore)."""
+        snap = {k: getattr(self, k).copy() for k in DYNAMIC}
+        snap["step"] = self.step
+        snap["forces_valid"] = self.forces_valid
+        return snap
+
+    def restore(self, snap: dict) -> None:
+        """Return to a :meth:`snapshot` (the table may have grown since; it keeps its size)."""
+        for k in DYNAMIC:
+            src = snap[k]
+            dst = getattr(self, k)
+            if src.shape == dst.shape:
+                dst[...] = src
+            else:  # table grown after the snapshot: copy into the larger arrays
+                dst[...] = 0
+                dst[:, : src.shape[1]] = src
+        self.step = int(snap["step"])
+        self.forces_valid = bool(snap["forces_valid"])
+
+    def to_group(self, g) -> None:
+        """Write the complete state (internal order) into an h5py group."""
+        for k in DYNAMIC + STATIC:
+            if k in g:
+                del g[k]
+            g.create_dataset(k, data=getattr(self, k))
+        g.attrs["step"] = self.step
+        g.attrs["forces_valid"] = int(self.forces_valid)
+        g.attrs["box"] = np.array(self.box)
+        g.attrs["dtype"] = self.dtype.name
+
+    @classmethod
+    def from_group(cls, g) -> "State":
+        """Read a state written by :meth:`to_group`, bit for bit."""
+        st = cls.__new__(cls)
+        st.box = tuple(float(b) for b in g.attrs["box"])
+        st.dtype = np.dtype(str(g.attrs["dtype"]))
+        for k in DYNAMIC + STATIC:
+            setattr(st, k, np.ascontiguousarray(g[k][...]))
+        st.step = int(g.attrs["step"])
+        st.forces_valid = bool(g.attrs["forces_valid"])
+        return st

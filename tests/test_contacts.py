@@ -1,0 +1,190 @@
+"""Pair law: analytic binary collisions, Coulomb stick/slip against a NumPy oracle,
+periodic boundaries and the contact-history bookkeeping."""
+import math
+
+import numpy as np
+import pytest
+import taichi as ti
+
+from conftest import make_scene, make_sim
+from taichi_gran.contacts import pair_force
+
+KN, GN = 1000.0, 0.5
+
+
+def m_sphere(r):
+    return 4.0 * math.pi / 3.0 * r ** 3
+
+
+@pytest.mark.parametrize("ra,rb", [(0.5, 0.5), (0.5, 0.7), (0.7, 0.7)])
+def test_head_on_collision_restitution_and_contact_time(ra, rb):
+    """Damped spring k_n δ − m_eff γ_n δ̇: e = exp(−βπ/ω), t_c = π/ω, β = γ_n/2, ω² = k_n/m_eff − β².
+
+    With Δt = 1e-5 a contact lasts ≥ 5000 steps; contact onset/end are resolved to one step,
+    so e and t_c carry errors O(Δt/t_c) ≈ 2e-4 relative at most; we allow 5e-4.
+    """
+    scene = make_scene(box=(12.0, 12.0), integration={"dt": 1e-5, "skin": 0.1}, contact={"kn": KN, "gamma_n": GN})
+    sp = [0 if ra == 0.5 else 1, 0 if rb == 0.5 else 1]
+    v0 = 0.5
+    x = [[6.0 - ra - 0.01, 6.0], [6.0 + rb + 0.01, 6.0]]
+    sim = make_sim(x, [[v0, 0.0], [-v0, 0.0]], sp, scene)
+    ma, mb = m_sphere(ra), m_sphere(rb)
+    meff = ma * mb / (ma + mb)
+    beta = GN / 2
+    omega = math.sqrt(KN / meff - beta ** 2)
+    e_exact, tc_exact = math.exp(-beta * math.pi / omega), math.pi / omega
+    # step through the collision, recording when the disks touch
+    touching = []
+    for _ in range(300):
+        sim.advance(50)
+        xs = sim.state.unwrapped_positions()
+        touching.append(np.linalg.norm(xs[1] - xs[0]) < ra + rb)
+    v = sim.state.velocities()
+    e = (v[1, 0] - v[0, 0]) / (2 * v0)
+    tc = sum(touching) * 50 * 1e-5
+    assert e == pytest.approx(e_exact, rel=5e-4)
+    # t_c sampled every 50 steps: ±1 sample = 5e-4 absolute
+    assert tc == pytest.approx(tc_exact, abs=6e-4)
+    # the wrong convention (γ_n without m_eff) would give e = 0.9526 for small-small
+    assert abs(e - math.exp(-GN / (2 * meff) * math.pi / math.sqrt(KN / meff))) > 1e-2 or ra != 0.5
+
+
+# ---------------------------------------------------------------- stick / slip, kernel vs oracle
+@ti.kernel
+def _pair_kernel(inp: ti.types.ndarray(), out: ti.types.ndarray(), update: ti.i32):
+    for c in range(inp.shape[0]):
+        F, tor3, xi = pair_force(ti.math.vec2(inp[c, 0], inp[c, 1]), ti.math.vec2(inp[c, 2], inp[c, 3]),
+                                 ti.math.vec2(inp[c, 4], inp[c, 5]), inp[c, 6], inp[c, 7], inp[c, 8], inp[c, 9],
+                                 inp[c, 10], inp[c, 11], ti.math.vec2(inp[c, 12], inp[c, 13]),
+                                 inp[c, 14], inp[c, 15], inp[c, 16], inp[c, 17], inp[c, 18], inp[c, 19], update, 1)
+        out[c, 0], out[c, 1], out[c, 2], out[c, 3], out[c, 4] = F[0], F[1], tor3, xi[0], xi[1]
+
+
+def oracle_pair(d, vi, vj, wi, wj, ri, rj, mi, mj, xi, kn, kt, gn, gt, mu, dt, update=True):
+    """gran/hooke/history for one pair, written plainly from shared/docs/force-law.md."""
+    r = np.linalg.norm(d)
+    n = d / r
+    meff = mi * mj / (mi + mj)
+    vr = vi - vj
+    vn = (vr @ n) * n
+    fn_vec = (kn * (ri + rj - r) - meff * gn * (vr @ n)) * n
+    vt = vr - vn
+    vtr = vt - (ri * wi + rj * wj) * np.array([-n[1], n[0]])  # ẑ × n = (−n_y, n_x)
+    xi = np.array(xi, float)
+    if update:
+        xi = xi + vtr * dt
+    shrmag = np.linalg.norm(xi)
+    if update:
+        xi = xi - (xi @ n) * n
+    ft = -kt * xi - meff * gt * vtr
+    cap = mu * abs(kn * (ri + rj - r) - meff * gn * (vr @ n))
+    if np.linalg.norm(ft) > cap:
+        if shrmag != 0:
+            s = cap / np.linalg.norm(ft)
+            xi = s * (xi + meff * gt * vtr / kt) - meff * gt * vtr / kt
+            ft = ft * s
+        else:
+            ft = 0 * ft
+    tor = n[0] * ft[1] - n[1] * ft[0]  # (n × F_t)_z
+    return fn_vec + ft, tor, xi
+
+
+def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng):
+    """Random touching pairs: force, torque and history agree with the oracle to round-off;
+    in stick |F_t| < μ|F_n| and the spring is −k_t ξ; in slip |F_t| = μ|F_n| exactly."""
+    ncase = 400
+    inp = np.zeros((ncase, 20))
+    for c in range(ncase):
+        ri, rj = rng.choice([0.5, 0.7], 2)
+        r = (ri + rj) * rng.uniform(0.95, 0.9999)
+        ang = rng.uniform(0, 2 * np.pi)
+        d = r * np.array([np.cos(ang), np.sin(ang)])
+        n = d / r
+        xi = rng.normal(0, 10 ** rng.uniform(-4, -0.5)) * np.array([-n[1], n[0]])
+        inp[c] = [*d, *rng.normal(0, 1, 2), *rng.normal(0, 1, 2), *rng.normal(0, 2, 2), ri, rj,
+                  m_sphere(ri), m_sphere(rj), *xi, KN, 2 / 7 * KN, GN, rng.choice([0.0, 2.0]), 0.5, 1e-3]
+    out = np.zeros((ncase, 5))
+    _pair_kernel(inp, out, 1)
+    n_stick = n_slip = 0
+    for c in range(ncase):
+        a = inp[c]
+        F, tor, xi = oracle_pair(a[0:2], a[2:4], a[4:6], a[6], a[7], a[8], a[9], a[10], a[11], a[12:14], *a[14:20])
+        np.testing.assert_allclose(out[c, :2], F, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out[c, 2], tor, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(out[c, 3:5], xi, rtol=1e-10, atol=1e-15)
+        d = a[0:2]
+        n = d / np.linalg.norm(d)
+        fn = F @ n
+        ft = F - fn * n
+        if np.linalg.norm(ft) < 0.5 * abs(fn) * (1 - 1e-9):
+            n_stick += 1
+            if a[17] == 0.0:  # no tangential damping: the force is the spring alone
+                np.testing.assert_allclose(ft, -a[15] * out[c, 3:5], rtol=1e-9, atol=1e-12)
+        else:
+            n_slip += 1
+            assert np.linalg.norm(ft) == pytest.approx(0.5 * abs(fn), rel=1e-12)
+    assert n_stick > 50 and n_slip > 50  # both regimes were exercised
+
+
+def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit():
+    """Two disks pressed together by the drive's steady overlap... here: a constant tangential
+    pull by a relative velocity. A contact with ξ inside the cone keeps F_t = −k_t ξ; pushing ξ
+    beyond μF_n/k_t leaves |F_t| = μ F_n and rescales ξ onto the cone (|ξ| = μF_n/k_t)."""
+    ri = rj = 0.5
+    m = m_sphere(0.5)
+    d = np.array([0.99, 0.0])  # overlap 0.01 → F_n = 10
+    kt = 2 / 7 * KN
+    inp = np.zeros((2, 20))
+    for c, xi_t in enumerate([0.5 * 10 * 0.5 / kt, 3.0 * 10 * 0.5 / kt]):  # half of, and 3× the cone
+        inp[c] = [*d, 0, 0, 0, 0, 0, 0, ri, rj, m, m, 0, xi_t, KN, kt, 0.0, 0.0, 0.5, 1e-3]
+    out = np.zeros((2, 5))
+    _pair_kernel(inp, out, 0)
+    assert out[0, 1] == pytest.approx(-kt * inp[0, 13], rel=1e-14)  # stick: spring force
+    assert abs(out[1, 1]) == pytest.approx(0.5 * 10.0, rel=1e-12)  # slide: μ F_n
+    assert abs(out[1, 4]) == pytest.approx(0.5 * 10.0 / kt, rel=1e-12)  # ξ rescaled onto the cone
+
+
+def _collision_pair(shift):
+    scene = make_scene(box=(10.0, 10.0), contact={"kn": KN, "gamma_n": GN, "mu": 0.5})
+    x = np.array([[1.0, 5.0], [1.95, 5.3]])
+    x[:, 0] = (x[:, 0] + shift) % 10.0
+    sim = make_sim(x, [[1.0, 0.2], [-1.0, 0.0]], [0, 0], scene, w=[3.0, -1.0])
+    sim.run(steps=300)
+    return sim.state
+
+
+def test_collision_across_periodic_boundary_equals_interior_collision():
+    """The same oblique frictional collision in the middle of the box and across x = 0 gives the
+    same velocities and spins (to round-off) and positions differing by the shift."""
+    a = _collision_pair(4.0)
+    b = _collision_pair(-1.5)  # disk 0 starts at x = 9.5, disk 1 at 0.45: they meet across the edge
+    np.testing.assert_allclose(b.velocities(), a.velocities(), atol=1e-12)
+    np.testing.assert_allclose(b.angular_velocities(), a.angular_velocities(), atol=1e-12)
+    shift = b.unwrapped_positions() - a.unwrapped_positions() - [-5.5, 0.0]
+    np.testing.assert_allclose(shift - 10.0 * np.round(shift / 10.0), 0.0, atol=1e-12)  # equal modulo the box
+    assert np.any(a.angular_velocities() != [3.0, -1.0])  # friction acted
+
+
+def test_contact_history_antisymmetric_and_cleared_on_separation():
+    """Swapping which particle owns the pair (internal order) negates the stored ξ and leaves
+    the trajectory bit-identical; once the disks separate the history is zero."""
+    scene = make_scene(box=(10.0, 10.0), contact={"kn": KN, "gamma_n": GN, "mu": 1.0})
+    x = [[4.6, 5.0], [5.4, 5.1]]
+    v = [[0.0, 1.0], [0.0, -1.0]]
+    a = make_sim(x, v, [0, 0], scene, sort=False)
+    b = make_sim(x[::-1], v[::-1], [0, 0], scene, sort=False)  # same pair, reversed ownership
+    a.advance(20)
+    b.advance(20)
+    (pa,), (ha,) = a.state.contact_pairs()
+    (pb,), (hb,) = b.state.contact_pairs()
+    assert np.linalg.norm(ha) > 1e-6  # a real tangential history
+    np.testing.assert_array_equal(hb, -ha)
+    np.testing.assert_array_equal(a.state.unwrapped_positions(), b.state.unwrapped_positions()[::-1])
+    # run until the disks have separated: the history entry must be cleared
+    for _ in range(40):
+        a.advance(50)
+        if len(a.state.contact_pairs()[0]) == 0:
+            break
+    assert len(a.state.contact_pairs()[0]) == 0
+    st = a.state
+    assert np.all(st.nb_hist[:, : st.nb_count.max()] == 0.0)

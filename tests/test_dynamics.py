@@ -1,0 +1,155 @@
+"""Many-body dynamics: conservation, a driven disk against the analytic solution, invariance
+under the skin and the history-table capacity, LAMMPS agreement, and failure handling."""
+import json
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import make_scene, make_sim
+from taichi_gran import Scene, SceneError, Simulation, SimulationError
+
+LAMMPS = Path(__file__).parent / "data" / "lammps"
+
+
+def lammps_scene(case, **integration):
+    meta = json.loads((LAMMPS / f"ref_{case}.json").read_text())
+    return meta, Scene.from_dict({
+        "species": [{"name": "small", "radius": 0.5, "driven": True, "drag": meta["gamma_v"]},
+                    {"name": "large", "radius": 0.7, "drag": meta["gamma_v"]}],
+        "contact": {"kn": meta["kn"], "gamma_n": meta["gamma_n"], "gamma_t": meta["gamma_t"], "mu": meta["mu"]},
+        "drive": {"F0": meta["f0"]},
+        "integration": {"skin": meta["skin"], "dt": meta["dt"], **integration},
+        "initial": {"source": "lammps", "path": str(LAMMPS / "initial_n200.data"), "velocity": "keep"}})
+
+
+@pytest.mark.parametrize("case", ["mu1", "mu1_gt", "mu0"])
+def test_agrees_with_lammps_over_2000_steps(case):
+    """N = 200, φ = 0.80, the same data file in both engines (LAMMPS 22 Jul 2025, serial):
+    positions, velocities and spins agree to ≤ 1e-8 (issue 2) at every dump; round-off alone
+    gives ~1e-13, so 1e-8 leaves room for summation order and nothing else."""
+    meta, scene = lammps_scene(case)
+    ref = np.load(LAMMPS / f"ref_{case}.npz")
+    sim = Simulation(scene)
+    for k, step in enumerate(ref["step"]):
+        if step > 0:
+            sim.advance(int(step - sim.state.step))
+        np.testing.assert_allclose(sim.state.unwrapped_positions(), ref["x_unwrapped"][k], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(sim.state.velocities(), ref["v"][k], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(sim.state.angular_velocities(), ref["omega"][k], rtol=0, atol=1e-8)
+    # the same neighbour-list decisions as LAMMPS (its count excludes the setup build)
+    assert sim.rebuilds == meta["lammps_neighbor_builds"] + 1
+
+
+def test_results_unchanged_when_skin_changes():
+    """The skin only decides how often the list is rebuilt: trajectories agree to round-off
+    (different summation order) for skins 0.1, 0.3 and 0.8 over 1000 steps."""
+    finals = []
+    for skin in (0.1, 0.3, 0.8):
+        _, scene = lammps_scene("mu1", skin=skin)
+        sim = Simulation(scene)
+        sim.advance(1000)
+        finals.append((sim.state.unwrapped_positions(), sim.rebuilds))
+    for x, _ in finals[1:]:
+        np.testing.assert_allclose(x, finals[0][0], rtol=0, atol=1e-10)
+    assert finals[0][1] > finals[1][1] > finals[2][1]  # the skin did change the rebuild count
+
+
+def test_history_table_grows_instead_of_dropping_contacts():
+    """A table of capacity 1 overflows at once; the run grows it and reruns the chunk, giving
+    exactly the trajectory of a large-enough table."""
+    _, scene = lammps_scene("mu1")
+    ref = Simulation(scene)
+    ref.advance(500)
+    small = Simulation(scene.replace(integration={"neighbor_capacity": 1}))
+    assert small.state.capacity == 1
+    small.advance(500)
+    assert small.state.capacity > 1
+    np.testing.assert_array_equal(small.state.unwrapped_positions(), ref.state.unwrapped_positions())
+
+
+def test_momentum_conserved_without_drag_and_drive(rng):
+    """Pair forces are equal and opposite (Newton's third law applied per pair): Σ m v stays at
+    its initial value to round-off (1e-12 of Σ m|v|) over 2000 frictional steps."""
+    _, scene = lammps_scene("mu1")
+    scene = scene.replace(species=[{"name": "small", "radius": 0.5, "driven": True, "drag": 0.0},
+                                   {"name": "large", "radius": 0.7, "drag": 0.0}], drive={"F0": 0.0})
+    sim = Simulation(scene)
+    st = sim.state
+
+    def momentum():
+        return (st.mass[:, None] * st.v).sum(axis=0), (st.mass * np.linalg.norm(st.v, axis=1)).sum()
+
+    p0, scale = momentum()
+    sim.advance(2000)
+    p1, _ = momentum()
+    assert sim.rebuilds > 1
+    np.testing.assert_allclose(p1, p0, rtol=0, atol=1e-12 * scale)
+
+
+def _driven_disk_orbit(dt):
+    F0, gamma = 50.0, 50.0
+    scene = make_scene(species=[{"name": "s", "radius": 0.5, "driven": True, "drag": gamma}],
+                       drive={"F0": F0}, output={"tracers": [0]}, integration={"dt": dt})
+    sim = make_sim([[5.0, 5.0]], [[0.0, 0.0]], [0], scene)
+    spc = scene.steps_per_cycle
+    sim.advance(5 * spc)
+    buf = np.zeros((spc, 1, 4))
+    sim.advance(spc, buf)
+    t = np.arange(5 * spc + 1, 6 * spc + 1) * dt
+    w = 2 * math.pi
+    # least squares y = c + a sin ωt + b cos ωt
+    M = np.column_stack([np.ones_like(t), np.sin(w * t), np.cos(w * t)])
+    (c, a, b), *_ = np.linalg.lstsq(M, buf[:, 0, 1], rcond=None)
+    assert np.all(buf[:, 0, 0] == 5.0)  # nothing acts along x
+    return math.hypot(a, b), math.atan2(-b, a), c - 5.0  # y = c + A sin(ωt − δ)
+
+
+def test_single_driven_disk_with_drag_matches_steady_state():
+    """m ÿ = −γ ẏ + F0 sin ωt: steady amplitude A = F0/|D|, position lag δ = arg D with
+    D = −mω² + iγω, i.e. δ = π/2 + atan(mω/γ); from rest the orbit centre is F0/(γω) above the start.
+
+    LAMMPS's scheme (and ours) applies the drag with the half-step velocity, i.e. delayed by
+    τ = Δt/2: then D = −mω² + iγω e^{−iωτ}, an O(Δt) shift (2e-4 in A at Δt = 1e-3). We check the
+    measured orbit against that delayed-drag solution to 2e-5 (second-order remainder), and that
+    the error against the continuum solution halves with Δt (first order, ratio 2 ± 10 %).
+    The transient decays as exp(−γt/m) = e^{-95 t}: gone after 5 cycles.
+    """
+    F0, gamma, m, w = 50.0, 50.0, 4 * math.pi / 3 * 0.5 ** 3, 2 * math.pi
+
+    def solution(tau):
+        D = -m * w ** 2 + 1j * gamma * w * np.exp(-1j * w * tau)
+        return np.array([F0 / abs(D), np.angle(D), F0 / (gamma * w)])
+
+    err_continuum = []
+    for dt in (1e-3, 5e-4):
+        got = np.array(_driven_disk_orbit(dt))
+        np.testing.assert_allclose(got, solution(dt / 2), rtol=2e-5)
+        err_continuum.append(np.abs(got / solution(0.0) - 1)[:2])
+    assert err_continuum[0][0] == pytest.approx(2.06e-4, rel=0.05)  # mγω²τ/(m²ω² + γ²)
+    np.testing.assert_allclose(err_continuum[0] / err_continuum[1], 2.0, rtol=0.1)
+
+
+def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path):
+    """Δt far beyond 2/ω₀ (allowed explicitly) blows up; the error names step and particle,
+    the file says failed and keeps every frame written before."""
+    meta, scene = lammps_scene("mu0", dt=0.05, allow_unstable_dt=True)
+    scene = scene.replace(drive={"F0": 50.0, "omega": 2 * math.pi / 0.5})  # 10 steps per cycle
+    sim = Simulation(scene)
+    out = tmp_path / "blow.h5"
+    with pytest.raises(SimulationError, match=r"step \d+: .* particle id \d+"):
+        sim.run(cycles=1000, out=out)
+    with h5py.File(out) as h:
+        assert h.attrs["status"].startswith("failed")
+        nf = h["particles/all/position/value"].shape[0]
+        assert nf >= 1
+        assert np.all(np.isfinite(h["particles/all/position/value"][...]))
+
+
+def test_unstable_dt_refused_with_clear_message():
+    """Δt above dt_safety × the analytic limit (here drag: 2m/γ_v) is refused up front."""
+    _, scene = lammps_scene("mu1", dt=0.01)
+    with pytest.raises(SceneError, match=r"integration.dt = 0.01: .*stability limit .* drag"):
+        Simulation(scene)

@@ -1,0 +1,100 @@
+"""Run files: layout, bit-identical reruns, bit-identical resume, starting from stored states."""
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from taichi_gran import Scene, Simulation
+from taichi_gran.storage import read_frame
+
+SMALL = {"name": "small", "system": {"n": 120, "phi": 0.80, "seed": 3},
+         "contact": {"mu": 1.0}, "output": {"cycles": 3, "tracers": [0, 7]}}
+
+
+def frames(path):
+    with h5py.File(path) as h:
+        return {k: h[f"particles/all/{k}/value"][...] for k in ("position", "velocity", "angular_velocity")}
+
+
+def test_run_file_layout(tmp_path):
+    out = tmp_path / "r.h5"
+    sim = Simulation(Scene.from_dict(SMALL))
+    sim.run(out=out)
+    with h5py.File(out) as h:
+        assert h.attrs["status"] == "complete"
+        part = h["particles/all"]
+        assert list(part["position/step"][...]) == [0, 1000, 2000, 3000]
+        assert part["position/value"].shape == (4, 120, 2)
+        assert part["position/time"][-1] == pytest.approx(3.0)
+        assert list(part["box"].attrs["boundary"]) == [b"periodic", b"periodic"]
+        L = part["box/edges"][...]
+        assert np.sum(np.pi * part["radius"][...] ** 2) / (L[0] * L[1]) == pytest.approx(0.80, rel=1e-12)
+        assert sorted(set(part["species"][...])) == [0, 1]
+        p = h["parameters/taichi_gran"]
+        resolved = yaml.safe_load(p.attrs["scene_yaml"])
+        assert resolved["contact"]["kt"] == pytest.approx(2 / 7 * 1000)  # defaults filled in
+        assert list(p.attrs["species_names"]) == ["small", "large"]
+        tr = h["observables/tracers"]
+        assert tr["position"].shape == (3000, 2, 2) and list(tr["id"][...]) == [0, 7]
+        # tracer samples at cycle ends equal the stroboscopic frames
+        np.testing.assert_array_equal(tr["position"][999], part["position/value"][1][[0, 7]])
+        assert "checkpoint" in h
+
+
+def test_identical_reruns_are_bit_identical(tmp_path):
+    for name in ("a.h5", "b.h5"):
+        Simulation(Scene.from_dict(SMALL)).run(out=tmp_path / name)
+    fa, fb = frames(tmp_path / "a.h5"), frames(tmp_path / "b.h5")
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k]), k
+    assert np.any(fa["position"][-1] != fa["position"][0])
+    other = dict(SMALL, system=dict(SMALL["system"], seed=4))
+    Simulation(Scene.from_dict(other)).run(out=tmp_path / "c.h5")
+    assert not np.array_equal(frames(tmp_path / "c.h5")["position"], fa["position"])
+
+
+def test_resume_from_checkpoint_is_bit_identical(tmp_path):
+    full = tmp_path / "full.h5"
+    Simulation(Scene.from_dict(SMALL)).run(cycles=4, out=full)
+    part = tmp_path / "part.h5"
+    Simulation(Scene.from_dict(SMALL)).run(cycles=2, out=part)
+    sim = Simulation.from_checkpoint(part)
+    assert sim.state.step == 2000
+    sim.run(cycles=2, out=part, append=True)
+    fa, fb = frames(full), frames(part)
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k]), k
+    with h5py.File(part) as h:
+        assert h.attrs["status"] == "complete"
+        assert list(h["particles/all/position/step"][...]) == [0, 1000, 2000, 3000, 4000]
+        assert h["observables/tracers/step"][-1] == 4000 and h["observables/tracers/step"].shape == (4000,)
+
+
+def test_start_from_stored_frame_and_refuse_overwrite(tmp_path):
+    first = tmp_path / "first.h5"
+    Simulation(Scene.from_dict(SMALL)).run(cycles=1, out=first)
+    last = read_frame(first, -1)
+    scene = Scene.from_dict(dict(SMALL, initial={"source": "hdf5", "path": str(first), "velocity": "keep"}))
+    sim = Simulation(scene)
+    np.testing.assert_allclose(sim.state.unwrapped_positions(), last["position"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(sim.state.velocities(), last["velocity"])
+    from taichi_gran.storage import RunFileError
+
+    with pytest.raises(RunFileError, match="exists already"):
+        sim.run(cycles=1, out=first)
+    assert frames(first)["position"].shape[0] == 2  # untouched
+
+
+def test_cli_run_writes_complete_file(tmp_path):
+    scene = tmp_path / "tiny.yaml"
+    scene.write_text(yaml.safe_dump(dict(SMALL, name="tiny")))
+    p = subprocess.run([sys.executable, "-m", "taichi_gran.cli", "run", str(scene), "--out", str(tmp_path),
+                        "--cycles", "2", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    with h5py.File(tmp_path / "tiny.h5") as h:
+        assert h.attrs["status"] == "complete"
+        assert h["particles/all/position/value"].shape[0] == 3
