@@ -85,7 +85,7 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
 @ti.func
 def external_forces(v: ti.template(), f: ti.template(), mass: ti.template(), drag: ti.template(),
                     driven: ti.template(), plate_on: ti.template(), plate_hist: ti.template(),
-                    params: ti.template(), n: ti.i32, t: ti.f64, F0: ti.f64, omega: ti.f64, update_history: ti.i32,
+                    params: ti.template(), n: ti.i32, t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64, update_history: ti.i32,
                     use_drag: ti.template(), use_drive: ti.template(), use_plate: ti.template()):
     """Drag −γ_v v, plate friction and the drive F0 sin(ωt) ŷ, in LAMMPS's fix order."""
     for i in range(n):
@@ -103,7 +103,7 @@ def external_forces(v: ti.template(), f: ti.template(), mass: ti.template(), dra
                 plate_hist[i, 1] = h[1]
     if ti.static(use_drive):
         # evaluated in float64 whatever the precision: ω t grows to ~1e6 over a long run
-        fy = F0 * ti.sin(omega * t)
+        fy = F0 * ti.sin(omega * t) + Fc
         for i in range(n):
             if driven[i]:
                 f[i, 1] += fy
@@ -114,7 +114,7 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
                  drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                  nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
-                 params: nd, stats: nd, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64, ncx: ti.i32, ncy: ti.i32,
+                 params: nd, stats: nd, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32,
                  friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
                  use_plate: ti.template()):
     """LAMMPS ``Verlet::setup``: build the list and compute forces at (x_n, v_n), no history increment."""
@@ -134,7 +134,7 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
                 tq[i] = 0.0
             pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, step0, 0, friction)
             external_forces(v, f, mass, drag, driven, plate_on, plate_hist, params, n,
-                            ti.cast(step0, ti.f64) * dt64, F0, omega, 0, use_drag, use_drive, use_plate)
+                            ti.cast(step0, ti.f64) * dt64, F0, omega, Fc, 0, use_drag, use_drive, use_plate)
 
 
 @ti.kernel
@@ -143,7 +143,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
             nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
             cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
             tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd,
-            step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, ncx: ti.i32, ncy: ti.i32,
+            step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32,
             friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
             use_plate: ti.template(), use_tracers: ti.template(), euler: ti.template()):
     """Advance ``nsteps`` steps from step ``step0`` (serial; stops early on an error in ``stats``).
@@ -191,7 +191,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
             # 3.–4. forces at (x_{n+1}, v_{n+1/2})
             pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, step, 1, friction)
             external_forces(v, f, mass, drag, driven, plate_on, plate_hist, params, n,
-                            ti.cast(step, ti.f64) * dt64, F0, omega, 1, use_drag, use_drive, use_plate)
+                            ti.cast(step, ti.f64) * dt64, F0, omega, Fc, 1, use_drag, use_drive, use_plate)
             # 5. second half kick; catch a blow-up at the step and particle where it shows
             for i in range(n):
                 if ti.static(not euler):

@@ -49,6 +49,10 @@ _BRUTE_FORCE_N = 64  # up to this many disks use the full pair list (no tree)
 _PHI_START = 0.70  # random positions are relaxed here, then compressed
 _DT_MD = 0.1
 _T_MD = float(__import__("os").environ.get("PK_T", "3e-3"))
+_RELAX_TOL = 0.05  # relaxation of the random start before the MD compression
+_MAX_FIRE_STEPS = 200_000
+_MAX_ATTEMPTS = 20
+_RETRY_DPHI = 0.01  # retry only when phi - (estimated phi_J of the attempt) < this
 _MD_STEPS_PER_PHI = float(__import__("os").environ.get("PK_K", "40000"))  # MD steps per unit of phi
 
 
@@ -236,7 +240,10 @@ class _Soft:
         self.x = _wrap(self.x, self.box)
         self.x_ref = self.x.copy()
         self.scale_ref = self.scale
-        i, j = _pairs(self.x, self.scale * self.r, self.box, self.skin)
+        if self.brute:  # all pairs, kept for good (minimum image every step)
+            i, j = np.triu_indices(self.n, k=1)
+        else:
+            i, j = _pairs(self.x, self.scale * self.r, self.box, self.skin)
         p = i.size
         self.sij = self.r[i] + self.r[j]
         self.inv_rmin = 1.0 / np.minimum(self.r[i], self.r[j])
@@ -300,7 +307,6 @@ class _Soft:
                 # Jammed: mechanical equilibrium with overlaps left, i.e. the net
                 # forces are tiny compared with the contact forces (rms, per disk).
                 fc2 = float(self.delta @ self.delta)
-                _LOG.append((step, math.sqrt(f2 / fc2) if fc2 else 0.0, maxrel))  # DEBUG
                 if f2 < _JAM_RATIO**2 * fc2:
                     return "jammed", maxrel
             power = float(np.einsum("ij,ij->", F, v))
@@ -413,52 +419,72 @@ def make_packing(
         raise PackingError(f"seed = {seed!r}; it must be a non-negative integer") from exc
 
     deadline = time.perf_counter() + float(max_seconds)
-    unit = float(np.mean(r))
+    unit = float(np.mean(r))  # internal length unit: the mean radius
     rs, bs = r / unit, b / unit
-    x = rng.random((n, 2)) * bs
     if n == 1:
-        return _wrap(x * unit, b)
+        return _wrap(rng.random((1, 2)) * b, b)
 
-    target = 0.5 * tol
+    best = None  # (status, maxrel, phi_est) of the least-overlapping failed attempt
+    for attempt in range(_MAX_ATTEMPTS):
+        slow = min(attempt + 1, 4)  # retries compress more slowly (they jam later)
+        status, maxrel, x = _attempt(rs, bs, phi, 0.5 * tol, rng, slow, deadline)
+        if status == "ok":
+            out = _wrap(x * unit, b)
+            final = max_overlap(out, r, b)
+            if final <= tol:
+                return out
+            status, maxrel = "steps", final  # pragma: no cover - 0.5 * tol margin
+        phi_est = phi * (1.0 - _mean_contact_overlap(x, rs, bs)) ** 2
+        if best is None or maxrel < best[1]:
+            best = (status, maxrel, phi_est)
+        # Retry (new random start) only for targets close to this sample's jamming
+        # point: small systems fluctuate a lot. Far above it retrying is futile.
+        if status == "time" or phi - phi_est > _RETRY_DPHI:
+            break
+    raise _failure(best, status == "time", attempt + 1, phi, tol, max_seconds)
+
+
+def _attempt(rs, bs, phi, target, rng, slow, deadline):
+    """One try from fresh random positions; returns ``(status, maxrel, x)``."""
+    n = rs.size
     phi0 = min(phi, _PHI_START)
-    sys_ = _Soft(x, rs, bs, math.sqrt(phi0 / phi), deadline)
-    stages = []
+    soft = _Soft(rng.random((n, 2)) * bs, rs, bs, math.sqrt(phi0 / phi), deadline)
     if phi > phi0:
-        status, maxrel = sys_.fire(0.05, 100_000)
-        stages.append(("relax", phi0, status, maxrel))
-        if status in ("ok", "jammed"):
-            steps = int(math.ceil(_MD_STEPS_PER_PHI * (phi - phi0)))
-            status = sys_.compress(1.0, steps, _T_MD, rng)
-            stages.append(("compress", phi, status, math.nan))
+        status, maxrel = soft.fire(_RELAX_TOL, _MAX_FIRE_STEPS)
+        if status == "time":
+            return status, maxrel, soft.x
+        steps = int(math.ceil(slow * _MD_STEPS_PER_PHI * (phi - phi0)))
+        if soft.compress(1.0, steps, _T_MD, rng) == "time":
+            return "time", math.inf, soft.x
+    status, maxrel = soft.fire(target, _MAX_FIRE_STEPS)
+    return status, maxrel, soft.x
+
+
+def _mean_contact_overlap(x, rs, bs) -> float:
+    """Mean of delta_ij / (R_i + R_j) over overlapping pairs (0 if none)."""
+    i, j = _pairs(_wrap(x, bs), rs, bs, 0.0)
+    if i.size == 0:
+        return 0.0
+    d = x[j] - x[i]
+    d -= bs * np.rint(d / bs)
+    sig = rs[i] + rs[j]
+    rel = 1.0 - np.sqrt(np.einsum("ij,ij->i", d, d)) / sig
+    rel = rel[rel > 0]
+    return float(rel.mean()) if rel.size else 0.0
+
+
+def _failure(best, timed_out, attempts, phi, tol, max_seconds) -> PackingError:
+    status, maxrel, phi_est = best
+    tries = f"{attempts} attempt{'s' if attempts > 1 else ''}"
+    if timed_out:
+        why = f"max_seconds = {max_seconds:g} s ran out after {tries}"
+    elif status == "jammed":
+        why = f"the disks jammed ({tries})"
     else:
-        status = "ok"
-    if status != "time":
-        status, maxrel = sys_.fire(target, 1_000_000)
-        stages.append(("final", phi, status, maxrel))
-    global _last_stages
-    _last_stages = stages
-    if status != "ok":
-        raise _failure(status, phi, maxrel, tol, max_seconds)
-    out = _wrap(sys_.x * unit, b)
-    final = max_overlap(out, r, b)
-    if final > tol:  # pragma: no cover - guarded by the 0.5 * tol target above
-        raise PackingError(f"phi = {phi:.4f}: max overlap {final:.3g} R_small exceeds tol {tol:g}")
-    return out
-
-
-_last_stages = None
-_LOG = []  # DEBUG
-
-
-def _failure(status, phi, maxrel, tol, max_seconds) -> PackingError:
-    limit = (
-        f"random packings of the paper's bidisperse mixture jam at phi_J ~ {PHI_JAMMING}; "
-        "use a lower phi (or a larger overlap_tol)"
+        why = f"FIRE did not converge ({tries})"
+    return PackingError(
+        f"cannot pack phi = {phi:.4f} with overlap_tol = {tol:g}: {why}; the least overlapping"
+        f" attempt kept max overlap {maxrel:.3g} R_small > {tol:g} R_small and jams near"
+        f" phi ~ {phi_est:.3f}. Random packings of the paper's bidisperse disks jam at"
+        f" phi_J ~ {PHI_JAMMING} (lower for small N); use a lower phi."
     )
-    if status == "jammed":
-        what = f"the packing jammed with max overlap {maxrel:.3g} R_small > tol {tol:g}"
-    elif status == "time":
-        what = f"no overlap-free packing within max_seconds = {max_seconds:g} s (max overlap {maxrel:.3g} R_small > tol {tol:g})"
-    else:
-        what = f"FIRE did not converge (max overlap {maxrel:.3g} R_small > tol {tol:g})"
-    return PackingError(f"cannot pack phi = {phi:.4f}: {what}; {limit}")

@@ -82,6 +82,7 @@ PLATE = {
 DRIVE = {
     "F0": Key(FLOAT, 50.0, _nonneg, ">= 0"),
     "omega": Key(FLOAT, 2 * math.pi, _pos, "> 0"),
+    "Fc": Key(FLOAT, 0.0, None, "a number (constant force along y on driven species, e.g. a tilted plate)"),
 }
 INTEGRATION = {
     "dt": Key(FLOAT, 0.001, _pos, "> 0"),

@@ -189,6 +189,15 @@ class Simulation:
     def _check_dt(self):
         integ = self.scene["integration"]
         lim = stability_limits(self.scene)
+        pl = self.scene["plate"]
+        if pl is not None:
+            for sp in self.scene["species"]:
+                m = sphere_mass_scalar(sp["radius"], sp["density"])
+                crit = 2.0 * math.sqrt(pl["kn"] / m)  # γ_n of critical damping for the wall law m γ_n v_n
+                if sp["plate"] and pl["gamma_n"] < crit:
+                    raise SceneError(
+                        f"plate.gamma_n = {pl['gamma_n']:g}: the plate's normal contact must be overdamped for "
+                        f"species {sp['name']} (gamma_n >= 2 sqrt(kn/m) = {crit:.4g}) so that it rests under m g")
         term, limit = min(lim.items(), key=lambda kv: kv[1])
         self.dt_limit = limit
         if integ["dt"] > integ["dt_safety"] * limit and not integ["allow_unstable_dt"]:
@@ -225,6 +234,7 @@ class Simulation:
         self._params = p
         self._F0 = float(sc["drive"]["F0"])
         self._omega = float(sc["drive"]["omega"])
+        self._Fc = float(sc["drive"]["Fc"])
         rmax = float(np.max(st.radius))
         self._ncx, self._ncy = grid_shape(st.box, 2 * rmax + integ["skin"])
         n = st.n
@@ -238,7 +248,7 @@ class Simulation:
         self.flags = dict(
             friction=int(c["mu"] > 0),
             use_drag=int(bool(np.any(self._drag > 0))),
-            use_drive=int(self._F0 != 0 and bool(np.any(self._driven))),
+            use_drive=int((self._F0 != 0 or self._Fc != 0) and bool(np.any(self._driven))),
             use_plate=int(bool(np.any(self._plate_on))),
         )
         self._euler = int(integ["integrator"] == "euler")
@@ -270,7 +280,7 @@ class Simulation:
         while True:
             self._stats[:] = 0
             K.setup_forces(*self._common_args(), self._drag, self._driven, self._plate_on, st.plate_hist,
-                           *self._list_args(), self._params, self._stats, st.step, self.dt, self._F0, self._omega,
+                           *self._list_args(), self._params, self._stats, st.step, self.dt, self._F0, self._omega, self._Fc,
                            self._ncx, self._ncy, self.flags["friction"], self.flags["use_drag"],
                            self.flags["use_drive"], self.flags["use_plate"])
             if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
@@ -296,7 +306,7 @@ class Simulation:
             t0 = time.perf_counter()
             K.advance(*self._common_args(), self._hdtm, self._hdti, self._drag, self._driven, self._plate_on,
                       st.plate_hist, *self._list_args(), tr_ids, buf, self._params, self._stats,
-                      st.step, int(nsteps), self.dt, self._F0, self._omega, self._ncx, self._ncy,
+                      st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy,
                       self.flags["friction"], self.flags["use_drag"], self.flags["use_drive"],
                       self.flags["use_plate"], use_tr, self._euler)
             self.wall_time += time.perf_counter() - t0
