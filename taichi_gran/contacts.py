@@ -22,12 +22,12 @@ vec2 = ti.math.vec2
 
 
 @ti.func
-def pair_force(d: vec2, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec2,
+def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec2,
                kn, kt, gamma_n, gamma_t, mu, dt, update_history: ti.i32, friction: ti.template()):
     """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²).
 
     Args:
-        d: del = x_i − x_j (minimum image).
+        d: del = x_i − x_j (minimum image); rsq = d·d.
         vi, vj, wi, wj: velocities and ω_z (half-step values inside a step).
         ri, rj, mi, mj: radii and masses.
         xi: the stored tangential history ξ of the pair (owner i's sign convention).
@@ -38,7 +38,6 @@ def pair_force(d: vec2, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec2,
         (F, tor3, xi_new): force on i (−F on j), τ_z contribution per unit radius
         (τ_i −= R_i·tor3, τ_j −= R_j·tor3), and the updated history.
     """
-    rsq = d.dot(d)
     r = ti.sqrt(rsq)
     rinv = 1.0 / r
     rsqinv = 1.0 / rsq

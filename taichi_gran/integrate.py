@@ -41,72 +41,89 @@ nd = ti.types.ndarray()
 @ti.func
 def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(),
                 radius: ti.template(), mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(),
-                nb_hist: ti.template(), params: ti.template(), stats: ti.template(), n: ti.i32,
+                nb_hist: ti.template(), params: ti.template(), stats: ti.template(), n: ti.i32, cap: ti.i32,
                 step: ti.i64, update_history: ti.i32, friction: ti.template()):
-    """Accumulate all pair forces and torques (serial half list, Newton's third law)."""
+    """Accumulate all pair forces and torques (serial half list, Newton's third law).
+
+    The force on the owner i is summed in registers and stored once; partners j receive
+    theirs as the loop meets them. Serial, so the summation order is fixed: deterministic.
+    """
     lx, ly, dt = params[P_LX], params[P_LY], params[P_DT]
     kn, kt, gn, gt, mu = params[P_KN], params[P_KT], params[P_GN], params[P_GT], params[P_MU]
     max_ovl = params[P_MAXOVL]
     contacts = 0
     for i in range(n):
-        xi = vec2(x[i, 0], x[i, 1])
-        vi = vec2(v[i, 0], v[i, 1])
+        xi = vec2(x[2 * i], x[2 * i + 1])
+        vi = vec2(v[2 * i], v[2 * i + 1])
+        wi = w[i]
         ri = radius[i]
+        mi = mass[i]
+        fi = vec2(f[2 * i], f[2 * i + 1])
+        ti_acc = tq[i]
         for k in range(nb_count[i]):
-            j = nb_j[i, k]
-            d = min_image(xi - vec2(x[j, 0], x[j, 1]), lx, ly)
+            e = i * cap + k
+            j = nb_j[e]
+            d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
             rj = radius[j]
             radsum = ri + rj
-            if d.dot(d) < radsum * radsum:
+            rsq = d.dot(d)
+            if rsq < radsum * radsum:
                 contacts += 1
-                hist = vec2(nb_hist[i, k, 0], nb_hist[i, k, 1])
-                F, tor3, hist = pair_force(d, vi, vec2(v[j, 0], v[j, 1]), w[i], w[j], ri, rj, mass[i], mass[j],
+                hist = vec2(nb_hist[2 * e], nb_hist[2 * e + 1])
+                F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), wi, w[j], ri, rj, mi, mass[j],
                                            hist, kn, kt, gn, gt, mu, dt, update_history, friction)
-                f[i, 0] += F[0]
-                f[i, 1] += F[1]
-                f[j, 0] -= F[0]
-                f[j, 1] -= F[1]
+                fi += F
+                f[2 * j] -= F[0]
+                f[2 * j + 1] -= F[1]
                 if ti.static(friction):
-                    tq[i] -= ri * tor3
+                    ti_acc -= ri * tor3
                     tq[j] -= rj * tor3
-                    nb_hist[i, k, 0] = hist[0]
-                    nb_hist[i, k, 1] = hist[1]
-                overlap = radsum - ti.sqrt(d.dot(d))
-                if overlap > max_ovl * ti.min(ri, rj) and stats[ST_ERROR] == ERR_NONE:
-                    stats[ST_ERROR] = ERR_OVERLAP
-                    stats[ST_ERR_STEP] = step
-                    stats[ST_ERR_PARTICLE] = i
+                    nb_hist[2 * e] = hist[0]
+                    nb_hist[2 * e + 1] = hist[1]
+                # overlap δ > max_ovl·min(R): r < radsum − max_ovl·min(R), tested without a sqrt
+                lim = radsum - max_ovl * ti.min(ri, rj)
+                if rsq < lim * lim:
+                    if stats[ST_ERROR] == ERR_NONE:
+                        stats[ST_ERROR] = ERR_OVERLAP
+                        stats[ST_ERR_STEP] = step
+                        stats[ST_ERR_PARTICLE] = i
             elif ti.static(friction):
-                nb_hist[i, k, 0] = 0.0  # LAMMPS: history of a non-touching pair is zeroed
-                nb_hist[i, k, 1] = 0.0
+                nb_hist[2 * e] = 0.0  # LAMMPS: history of a non-touching pair is zeroed
+                nb_hist[2 * e + 1] = 0.0
+        f[2 * i] = fi[0]
+        f[2 * i + 1] = fi[1]
+        if ti.static(friction):
+            tq[i] = ti_acc
     stats[ST_CONTACTS] = contacts
 
 
 @ti.func
-def external_forces(v: ti.template(), f: ti.template(), mass: ti.template(), drag: ti.template(),
-                    driven: ti.template(), plate_on: ti.template(), plate_hist: ti.template(),
-                    params: ti.template(), n: ti.i32, t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64, update_history: ti.i32,
-                    use_drag: ti.template(), use_drive: ti.template(), use_plate: ti.template()):
-    """Drag −γ_v v, plate friction and the drive F0 sin(ωt) ŷ, in LAMMPS's fix order."""
-    for i in range(n):
-        if ti.static(use_drag):
-            f[i, 0] -= drag[i] * v[i, 0]
-            f[i, 1] -= drag[i] * v[i, 1]
-        if ti.static(use_plate):
-            if plate_on[i]:
-                fs, h = plate_force(vec2(v[i, 0], v[i, 1]), mass[i], vec2(plate_hist[i, 0], plate_hist[i, 1]),
-                                    params[P_PKT], params[P_PGT], params[P_PMU], params[P_PG], params[P_DT],
-                                    update_history)
-                f[i, 0] += fs[0]
-                f[i, 1] += fs[1]
-                plate_hist[i, 0] = h[0]
-                plate_hist[i, 1] = h[1]
+def external_force_on(i, v: ti.template(), f: ti.template(), mass: ti.template(), drag: ti.template(),
+                      driven: ti.template(), plate_on: ti.template(), plate_hist: ti.template(),
+                      params: ti.template(), fy, update_history: ti.i32, use_drag: ti.template(),
+                      use_drive: ti.template(), use_plate: ti.template()):
+    """Add drag −γ_v v, plate friction and the drive ``fy`` to particle i, in LAMMPS's fix order."""
+    if ti.static(use_drag):
+        f[2 * i] -= drag[i] * v[2 * i]
+        f[2 * i + 1] -= drag[i] * v[2 * i + 1]
+    if ti.static(use_plate):
+        if plate_on[i]:
+            fs, h = plate_force(vec2(v[2 * i], v[2 * i + 1]), mass[i], vec2(plate_hist[2 * i], plate_hist[2 * i + 1]),
+                                params[P_PKT], params[P_PGT], params[P_PMU], params[P_PG], params[P_DT],
+                                update_history)
+            f[2 * i] += fs[0]
+            f[2 * i + 1] += fs[1]
+            plate_hist[2 * i] = h[0]
+            plate_hist[2 * i + 1] = h[1]
     if ti.static(use_drive):
-        # evaluated in float64 whatever the precision: ω t grows to ~1e6 over a long run
-        fy = F0 * ti.sin(omega * t) + Fc
-        for i in range(n):
-            if driven[i]:
-                f[i, 1] += fy
+        if driven[i]:
+            f[2 * i + 1] += fy
+
+
+@ti.func
+def drive_force(t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64) -> ti.f64:
+    """F0 sin(ωt) + F_c, in float64 whatever the precision: ω t grows to ~1e6 over a long run."""
+    return F0 * ti.sin(omega * t) + Fc
 
 
 @ti.kernel
@@ -114,14 +131,15 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
                  drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                  nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
-                 params: nd, stats: nd, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32,
-                 friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
-                 use_plate: ti.template()):
+                 params: nd, stats: nd, cap: ti.i32, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64,
+                 Fc: ti.f64, ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
+                 use_drive: ti.template(), use_plate: ti.template()):
     """LAMMPS ``Verlet::setup``: build the list and compute forces at (x_n, v_n), no history increment."""
-    n = x.shape[0]
+    n = radius.shape[0]
+    ti.loop_config(serialize=True)
     for _ in range(1):
         needed = build_half_list(x, image, x_ref, radius, nb_count, nb_j, nb_hist, new_count, new_j, new_hist,
-                                 cell_start, cell_cursor, cell_items, cell_of, n,
+                                 cell_start, cell_cursor, cell_items, cell_of, n, cap,
                                  params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
         if needed > 0:
             stats[ST_ERROR] = ERR_OVERFLOW
@@ -129,12 +147,15 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
         else:
             stats[ST_REBUILDS] += 1
             for i in range(n):
-                f[i, 0] = 0.0
-                f[i, 1] = 0.0
+                f[2 * i] = 0.0
+                f[2 * i + 1] = 0.0
                 tq[i] = 0.0
-            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, step0, 0, friction)
-            external_forces(v, f, mass, drag, driven, plate_on, plate_hist, params, n,
-                            ti.cast(step0, ti.f64) * dt64, F0, omega, Fc, 0, use_drag, use_drive, use_plate)
+            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, cap, step0, 0,
+                        friction)
+            fy = drive_force(ti.cast(step0, ti.f64) * dt64, F0, omega, Fc)
+            for i in range(n):
+                external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 0,
+                                  use_drag, use_drive, use_plate)
 
 
 @ti.kernel
@@ -142,77 +163,86 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
             hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
             nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
             cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
-            tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd,
-            step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32,
-            friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
+            tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd, cap: ti.i32,
+            step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
+            ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
             use_plate: ti.template(), use_tracers: ti.template(), euler: ti.template()):
     """Advance ``nsteps`` steps from step ``step0`` (serial; stops early on an error in ``stats``).
 
-    ``hdtm`` = ½Δt/m and ``hdti`` = (½Δt/0.4)/(R² m) are precomputed exactly as LAMMPS
-    forms ``dtfm`` and ``dtirotate``. With ``euler`` (semi-implicit Euler) the first kick
-    is a full Δt and the second is skipped.
+    All per-particle arrays are flat (component a of particle i at 2i + a): flat indexing
+    measured ~2.5× faster than 2D ndarrays in Taichi 1.7 on this CPU. ``hdtm`` = ½Δt/m and
+    ``hdti`` = (½Δt/0.4)/(R² m) are precomputed exactly as LAMMPS forms ``dtfm`` and
+    ``dtirotate``. With ``euler`` (semi-implicit Euler) the first kick is a full Δt and the
+    second is skipped.
     """
-    n = x.shape[0]
+    n = radius.shape[0]
+    nt = tracer_ids.shape[0]
     dt = params[P_DT]
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
     vmax2 = params[P_VMAX] * params[P_VMAX]
     kick1 = 2.0 if ti.static(euler) else 1.0
-    for _ in range(1):
-        s = 0
-        while s < nsteps:
-            step = step0 + s + 1
-            # 1. first half kick and drift; track the largest displacement since the build
-            rebuild = 0
-            for i in range(n):
-                v[i, 0] += kick1 * hdtm[i] * f[i, 0]
-                v[i, 1] += kick1 * hdtm[i] * f[i, 1]
-                x[i, 0] += dt * v[i, 0]
-                x[i, 1] += dt * v[i, 1]
-                if ti.static(friction):
-                    w[i] += kick1 * hdti[i] * tq[i]
-                    tq[i] = 0.0
-                f[i, 0] = 0.0
-                f[i, 1] = 0.0
-                dx = x[i, 0] - x_ref[i, 0]
-                dy = x[i, 1] - x_ref[i, 1]
-                if dx * dx + dy * dy > trig:
-                    rebuild = 1
-            # 2. neighbour list
-            if rebuild:
-                needed = build_half_list(x, image, x_ref, radius, nb_count, nb_j, nb_hist, new_count, new_j,
-                                         new_hist, cell_start, cell_cursor, cell_items, cell_of, n,
-                                         params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
-                if needed > 0:
-                    stats[ST_ERROR] = ERR_OVERFLOW
-                    stats[ST_NEEDED] = needed
-                    stats[ST_ERR_STEP] = step
-                    break
+    ti.loop_config(serialize=True)
+    for s in range(nsteps):
+        step = step0 + s + 1
+        # 1. first half kick and drift; track the largest displacement since the build
+        rebuild = 0
+        for i in range(n):
+            hm = kick1 * hdtm[i]
+            v[2 * i] += hm * f[2 * i]
+            v[2 * i + 1] += hm * f[2 * i + 1]
+            x[2 * i] += dt * v[2 * i]
+            x[2 * i + 1] += dt * v[2 * i + 1]
+            if ti.static(friction):
+                w[i] += kick1 * hdti[i] * tq[i]
+                tq[i] = 0.0
+            f[2 * i] = 0.0
+            f[2 * i + 1] = 0.0
+            dx = x[2 * i] - x_ref[2 * i]
+            dy = x[2 * i + 1] - x_ref[2 * i + 1]
+            if dx * dx + dy * dy > trig:
+                rebuild = 1
+        # 2. neighbour list
+        overflow = 0
+        if rebuild:
+            needed = build_half_list(x, image, x_ref, radius, nb_count, nb_j, nb_hist, new_count, new_j,
+                                     new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap,
+                                     params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
+            if needed > 0:
+                stats[ST_ERROR] = ERR_OVERFLOW
+                stats[ST_NEEDED] = needed
+                stats[ST_ERR_STEP] = step
+                overflow = 1
+            else:
                 stats[ST_REBUILDS] += 1
-            # 3.–4. forces at (x_{n+1}, v_{n+1/2})
-            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, step, 1, friction)
-            external_forces(v, f, mass, drag, driven, plate_on, plate_hist, params, n,
-                            ti.cast(step, ti.f64) * dt64, F0, omega, Fc, 1, use_drag, use_drive, use_plate)
-            # 5. second half kick; catch a blow-up at the step and particle where it shows
-            for i in range(n):
-                if ti.static(not euler):
-                    v[i, 0] += hdtm[i] * f[i, 0]
-                    v[i, 1] += hdtm[i] * f[i, 1]
-                    if ti.static(friction):
-                        w[i] += hdti[i] * tq[i]
-                sp2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
-                if not (sp2 <= vmax2):  # also true for NaN
-                    if stats[ST_ERROR] == ERR_NONE:
-                        stats[ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
-                        stats[ST_ERR_STEP] = step
-                        stats[ST_ERR_PARTICLE] = i
-            if ti.static(use_tracers):
-                for q in range(tracer_ids.shape[0]):
-                    i = tracer_ids[q]
-                    tracer_buf[s, q, 0] = x[i, 0] + image[i, 0] * params[P_LX]
-                    tracer_buf[s, q, 1] = x[i, 1] + image[i, 1] * params[P_LY]
-                    tracer_buf[s, q, 2] = v[i, 0]
-                    tracer_buf[s, q, 3] = v[i, 1]
-            s += 1
-            stats[ST_STEPS] = s
-            if stats[ST_ERROR] != ERR_NONE:
-                break
+        if overflow:
+            break
+        # 3. pair forces at (x_{n+1}, v_{n+1/2}, ω_{n+1/2})
+        pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, cap, step, 1,
+                    friction)
+        # 4.–5. external forces and the second half kick in one pass; catch a blow-up where it shows
+        fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
+        for i in range(n):
+            external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
+                              use_drag, use_drive, use_plate)
+            if ti.static(not euler):
+                v[2 * i] += hdtm[i] * f[2 * i]
+                v[2 * i + 1] += hdtm[i] * f[2 * i + 1]
+                if ti.static(friction):
+                    w[i] += hdti[i] * tq[i]
+            sp2 = v[2 * i] * v[2 * i] + v[2 * i + 1] * v[2 * i + 1]
+            if not (sp2 <= vmax2):  # also true for NaN
+                if stats[ST_ERROR] == ERR_NONE:
+                    stats[ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
+                    stats[ST_ERR_STEP] = step
+                    stats[ST_ERR_PARTICLE] = i
+        if ti.static(use_tracers):
+            for q in range(nt):
+                i = tracer_ids[q]
+                b = 4 * (s * nt + q)
+                tracer_buf[b] = x[2 * i] + image[2 * i] * params[P_LX]
+                tracer_buf[b + 1] = x[2 * i + 1] + image[2 * i + 1] * params[P_LY]
+                tracer_buf[b + 2] = v[2 * i]
+                tracer_buf[b + 3] = v[2 * i + 1]
+        stats[ST_STEPS] = s + 1
+        if stats[ST_ERROR] != ERR_NONE:
+            break

@@ -45,8 +45,8 @@ def grid_shape(box, cutoff):
 
 @ti.func
 def min_image(d: vec2, lx, ly) -> vec2:
-    """Minimum-image displacement in the periodic box."""
-    return vec2(d[0] - lx * ti.round(d[0] / lx), d[1] - ly * ti.round(d[1] / ly))
+    """Minimum-image displacement in the periodic box (multiplies by 1/L: no division per pair)."""
+    return vec2(d[0] - lx * ti.round(d[0] * (1.0 / lx)), d[1] - ly * ti.round(d[1] * (1.0 / ly)))
 
 
 @ti.func
@@ -55,14 +55,14 @@ def wrap_into_box(x: ti.template(), image: ti.template(), n: ti.i32, lx, ly):
     for i in range(n):
         for a in ti.static(range(2)):
             side = lx if a == 0 else ly
-            if x[i, a] < 0.0:
-                x[i, a] += side
-                image[i, a] -= 1
-            if x[i, a] >= side:
-                x[i, a] -= side
-                image[i, a] += 1
-            if x[i, a] >= side:  # x in (-ulp, 0) wrapped onto L itself
-                x[i, a] = 0.0
+            if x[2 * i + a] < 0.0:
+                x[2 * i + a] += side
+                image[2 * i + a] -= 1
+            if x[2 * i + a] >= side:
+                x[2 * i + a] -= side
+                image[2 * i + a] += 1
+            if x[2 * i + a] >= side:  # x in (-ulp, 0) wrapped onto L itself
+                x[2 * i + a] = 0.0
 
 
 @ti.func
@@ -70,22 +70,22 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
                     nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
                     new_count: ti.template(), new_j: ti.template(), new_hist: ti.template(),
                     cell_start: ti.template(), cell_cursor: ti.template(), cell_items: ti.template(),
-                    cell_of: ti.template(),
-                    n: ti.i32, lx, ly, skin, ncx: ti.i32, ncy: ti.i32) -> ti.i32:
-    """Rebuild the half list (serial). Returns 0, or the capacity needed if K was too small.
+                    cell_of: ti.template(), n: ti.i32, cap: ti.i32, lx, ly, skin, ncx: ti.i32,
+                    ncy: ti.i32) -> ti.i32:
+    """Rebuild the half list (serial). Returns 0, or the capacity needed if ``cap`` was too small.
 
-    On overflow nothing of the old list is changed (the new list is built in scratch
-    arrays and only copied back on success), so the caller can grow K and retry.
+    Arrays are flat (particle i's entries at i*cap .. i*cap + count). On overflow nothing of
+    the old list is changed (the new list is built in scratch arrays and only copied back on
+    success), so the caller can grow the table and retry.
     """
-    cap = nb_j.shape[1]
     wrap_into_box(x, image, n, lx, ly)
     # Counting sort of particles into cells (cell_start is a prefix sum of size ncx*ncy+1).
     ncell = ncx * ncy
     for c in range(ncell + 1):
         cell_start[c] = 0
     for i in range(n):
-        cx = ti.min(ti.cast(x[i, 0] / lx * ncx, ti.i32), ncx - 1)
-        cy = ti.min(ti.cast(x[i, 1] / ly * ncy, ti.i32), ncy - 1)
+        cx = ti.min(ti.cast(x[2 * i] / lx * ncx, ti.i32), ncx - 1)
+        cy = ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1)
         c = cy * ncx + cx
         cell_of[i] = c
         cell_start[c + 1] += 1
@@ -102,12 +102,11 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
     spanx = ti.min(3, ncx)
     spany = ti.min(3, ncy)
     for i in range(n):
-        new_count[i] = 0
-    for i in range(n):
         ci = cell_of[i]
         cx = ci % ncx
         cy = ci // ncx
         cnt = 0
+        xi = vec2(x[2 * i], x[2 * i + 1])
         for oy in range(spany):
             ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
             for ox in range(spanx):
@@ -116,13 +115,13 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
                 for p in range(cell_start[c], cell_start[c + 1]):
                     j = cell_items[p]
                     if j > i:
-                        d = min_image(vec2(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]), lx, ly)
+                        d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
                         cut = radius[i] + radius[j] + skin
                         if d.dot(d) <= cut * cut:
                             if cnt < cap:
-                                new_j[i, cnt] = j
-                                new_hist[i, cnt, 0] = 0.0
-                                new_hist[i, cnt, 1] = 0.0
+                                new_j[i * cap + cnt] = j
+                                new_hist[2 * (i * cap + cnt)] = 0.0
+                                new_hist[2 * (i * cap + cnt) + 1] = 0.0
                             cnt += 1
         new_count[i] = cnt
         needed = ti.max(needed, cnt)
@@ -133,17 +132,19 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
         # Carry each pair's history over from the old list (owner is always the lower index).
         for i in range(n):
             for k in range(new_count[i]):
-                j = new_j[i, k]
+                e = i * cap + k
+                j = new_j[e]
                 for q in range(nb_count[i]):
-                    if nb_j[i, q] == j:
-                        new_hist[i, k, 0] = nb_hist[i, q, 0]
-                        new_hist[i, k, 1] = nb_hist[i, q, 1]
+                    if nb_j[i * cap + q] == j:
+                        new_hist[2 * e] = nb_hist[2 * (i * cap + q)]
+                        new_hist[2 * e + 1] = nb_hist[2 * (i * cap + q) + 1]
         for i in range(n):
             nb_count[i] = new_count[i]
             for k in range(new_count[i]):
-                nb_j[i, k] = new_j[i, k]
-                nb_hist[i, k, 0] = new_hist[i, k, 0]
-                nb_hist[i, k, 1] = new_hist[i, k, 1]
-            x_ref[i, 0] = x[i, 0]
-            x_ref[i, 1] = x[i, 1]
+                e = i * cap + k
+                nb_j[e] = new_j[e]
+                nb_hist[2 * e] = new_hist[2 * e]
+                nb_hist[2 * e + 1] = new_hist[2 * e + 1]
+            x_ref[2 * i] = x[2 * i]
+            x_ref[2 * i + 1] = x[2 * i + 1]
     return overflow

@@ -52,7 +52,7 @@ _T_MD = float(__import__("os").environ.get("PK_T", "3e-3"))
 _RELAX_TOL = 0.05  # relaxation of the random start before the MD compression
 _MAX_FIRE_STEPS = 200_000
 _MAX_ATTEMPTS = 20
-_RETRY_DPHI = 0.01  # retry only when phi - (estimated phi_J of the attempt) < this
+_RETRY_DPHI = 0.005  # retry while the estimated excess over jamming is < this + 0.25/sqrt(N)
 _MD_STEPS_PER_PHI = float(__import__("os").environ.get("PK_K", "40000"))  # MD steps per unit of phi
 
 
@@ -434,12 +434,13 @@ def make_packing(
             if final <= tol:
                 return out
             status, maxrel = "steps", final  # pragma: no cover - 0.5 * tol margin
-        phi_est = phi * (1.0 - _mean_contact_overlap(x, rs, bs)) ** 2
         if best is None or maxrel < best[1]:
-            best = (status, maxrel, phi_est)
-        # Retry (new random start) only for targets close to this sample's jamming
-        # point: small systems fluctuate a lot. Far above it retrying is futile.
-        if status == "time" or phi - phi_est > _RETRY_DPHI:
+            best = (status, maxrel)
+        # Retry (new random start, slower compression) only close to the jamming
+        # point of this attempt, which scatters ~ 1/sqrt(N); far above it is futile.
+        # Its excess over jamming is estimated as phi * 4 <delta / (R_i + R_j)>.
+        excess = 4.0 * phi * _mean_contact_overlap(x, rs, bs)
+        if status == "time" or excess > _RETRY_DPHI + 0.25 / math.sqrt(n):
             break
     raise _failure(best, status == "time", attempt + 1, phi, tol, max_seconds)
 
@@ -474,7 +475,7 @@ def _mean_contact_overlap(x, rs, bs) -> float:
 
 
 def _failure(best, timed_out, attempts, phi, tol, max_seconds) -> PackingError:
-    status, maxrel, phi_est = best
+    status, maxrel = best
     tries = f"{attempts} attempt{'s' if attempts > 1 else ''}"
     if timed_out:
         why = f"max_seconds = {max_seconds:g} s ran out after {tries}"
@@ -483,8 +484,8 @@ def _failure(best, timed_out, attempts, phi, tol, max_seconds) -> PackingError:
     else:
         why = f"FIRE did not converge ({tries})"
     return PackingError(
-        f"cannot pack phi = {phi:.4f} with overlap_tol = {tol:g}: {why}; the least overlapping"
-        f" attempt kept max overlap {maxrel:.3g} R_small > {tol:g} R_small and jams near"
-        f" phi ~ {phi_est:.3f}. Random packings of the paper's bidisperse disks jam at"
-        f" phi_J ~ {PHI_JAMMING} (lower for small N); use a lower phi."
+        f"cannot pack phi = {phi:.4f} with overlap_tol = {tol:g}: {why}; the best attempt kept"
+        f" a max overlap of {maxrel:.3g} R_small > {tol:g} R_small. Random packings of the"
+        f" paper's bidisperse disks jam at phi_J ~ {PHI_JAMMING} (lower and scattered for"
+        " small N); use a lower phi."
     )

@@ -266,12 +266,14 @@ class Simulation:
         self._alloc_scratch()
 
     def _common_args(self):
-        st = self.state
-        return (st.x, st.image, st.x_ref, st.v, st.w, st.f, st.tq, st.radius, st.mass)
+        st = self.state  # flat views (no copies) for the kernels' flat indexing
+        return (st.x.reshape(-1), st.image.reshape(-1), st.x_ref.reshape(-1), st.v.reshape(-1), st.w,
+                st.f.reshape(-1), st.tq, st.radius, st.mass)
 
     def _list_args(self):
         st = self.state
-        return (st.nb_count, st.nb_j, st.nb_hist, self._new_count, self._new_j, self._new_hist,
+        return (st.nb_count, st.nb_j.reshape(-1), st.nb_hist.reshape(-1), self._new_count,
+                self._new_j.reshape(-1), self._new_hist.reshape(-1),
                 self._cell_start, self._cell_cursor, self._cell_items, self._cell_of)
 
     def setup(self) -> None:
@@ -279,8 +281,8 @@ class Simulation:
         st = self.state
         while True:
             self._stats[:] = 0
-            K.setup_forces(*self._common_args(), self._drag, self._driven, self._plate_on, st.plate_hist,
-                           *self._list_args(), self._params, self._stats, st.step, self.dt, self._F0, self._omega, self._Fc,
+            K.setup_forces(*self._common_args(), self._drag, self._driven, self._plate_on,
+                           st.plate_hist.reshape(-1), *self._list_args(), self._params, self._stats, st.capacity, st.step, self.dt, self._F0, self._omega, self._Fc,
                            self._ncx, self._ncy, self.flags["friction"], self.flags["use_drag"],
                            self.flags["use_drive"], self.flags["use_plate"])
             if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
@@ -305,8 +307,8 @@ class Simulation:
             self._stats[:] = 0
             t0 = time.perf_counter()
             K.advance(*self._common_args(), self._hdtm, self._hdti, self._drag, self._driven, self._plate_on,
-                      st.plate_hist, *self._list_args(), tr_ids, buf, self._params, self._stats,
-                      st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy,
+                      st.plate_hist.reshape(-1), *self._list_args(), tr_ids, buf.reshape(-1), self._params,
+                      self._stats, st.capacity, st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy,
                       self.flags["friction"], self.flags["use_drag"], self.flags["use_drive"],
                       self.flags["use_plate"], use_tr, self._euler)
             self.wall_time += time.perf_counter() - t0
