@@ -7,6 +7,9 @@ compiled kernels are dropped), which only scripts that mix settings pay for.
 """
 from __future__ import annotations
 
+import contextlib
+import io
+
 import taichi as ti
 
 _current: tuple | None = None
@@ -26,6 +29,7 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
         return
     if _current is not None:
         ti.reset()
+    ti.set_logging_level(ti.WARN)
     kwargs = dict(
         arch=ti.cpu if arch == "cpu" else ti.gpu,
         default_fp=ti.f64 if precision == "float64" else ti.f32,
@@ -36,7 +40,8 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
     )
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
-    ti.init(**kwargs)
+    with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints "Starting on arch=..." to stdout
+        ti.init(**kwargs)
     _current = key
 
 

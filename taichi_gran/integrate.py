@@ -27,7 +27,7 @@ from .neighbours import build_half_list, min_image
 vec2 = ti.math.vec2
 
 # stats[] slots, written by the kernels
-ST_STEPS, ST_REBUILDS, ST_ERROR, ST_ERR_STEP, ST_ERR_PARTICLE, ST_NEEDED, ST_CONTACTS, ST_PAIRS = range(8)
+ST_STEPS, ST_REBUILDS, ST_ERROR, ST_ERR_STEP, ST_ERR_PARTICLE, ST_NEEDED, ST_CONTACTS, ST_FLAG = range(8)
 ERR_NONE, ERR_OVERFLOW, ERR_NONFINITE, ERR_OVERLAP, ERR_SPEED = range(5)
 
 # params[] slots (floats, in the state's precision)

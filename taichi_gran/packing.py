@@ -1,11 +1,12 @@
 """Initial configurations: overlap-free random disk packings in a periodic box.
 
-Pure numpy + scipy (no Taichi). :func:`make_packing` places disks at random and
-removes the overlaps by minimising the harmonic overlap energy with FIRE; dense
-targets are reached by compressing (growing the radii) in small steps, which is
-both faster and jams later than a direct quench. Random packings of the paper's
+Pure numpy + scipy (no Taichi). :func:`make_packing` relaxes random positions
+with FIRE at phi = 0.70, compresses them to the target by soft-disk MD at a small
+fixed temperature while the radii grow (a soft Lubachevsky-Stillinger protocol:
+it jams at phi ~ 0.845 for N = 2500, later than a plain quench at ~ 0.840), and
+removes the remaining overlaps with FIRE. Random packings of the paper's
 bidisperse 50/50 mixture (R_s = 0.5, R_l = 0.7) jam at phi_J ~ 0.843, so targets
-at or above that raise :class:`PackingError` instead of hanging.
+near or above that raise :class:`PackingError` instead of hanging.
 
 Overlap criterion used everywhere in this module: for every pair (minimum image)
 ``delta_ij = R_i + R_j - r_ij <= overlap_tol * min(R_i, R_j)``.
@@ -43,17 +44,17 @@ _ALPHA0 = 0.1
 _F_ALPHA = 0.99
 
 _JAM_RATIO = 1e-4  # jammed when |net force| < ratio * |contact forces| (rms)
-_SKIN = float(__import__('os').environ.get('PK_SKIN', '1.0'))  # Verlet skin / R_min
+_SKIN = 1.0  # Verlet skin, in units of the smallest radius
 _BRUTE_FORCE_N = 64  # up to this many disks use the full pair list (no tree)
 # Thermal compression (soft-disk MD at fixed kinetic energy while the radii grow).
 _PHI_START = 0.70  # random positions are relaxed here, then compressed
-_DT_MD = 0.1
-_T_MD = float(__import__("os").environ.get("PK_T", "3e-3"))
+_DT_MD = 0.2
+_T_MD = 1e-3  # kT in units of k <R>^2: thermal overlaps ~ 3 % of <R>
 _RELAX_TOL = 0.05  # relaxation of the random start before the MD compression
 _MAX_FIRE_STEPS = 200_000
-_MAX_ATTEMPTS = 20
+_MAX_ATTEMPTS = 16
 _RETRY_DPHI = 0.005  # retry while the estimated excess over jamming is < this + 0.25/sqrt(N)
-_MD_STEPS_PER_PHI = float(__import__("os").environ.get("PK_K", "40000"))  # MD steps per unit of phi
+_MD_STEPS_PER_PHI = 30_000  # MD steps per unit of phi (0.70 -> 0.84: 4200 steps)
 
 
 class PackingError(ValueError):
@@ -72,7 +73,7 @@ def _check_radius(radius) -> np.ndarray:
         raise PackingError("radius contains non-finite values; all radii must be finite and > 0")
     if np.any(r <= 0.0):
         i = int(np.argmin(r))
-        raise PackingError(f"radius[{i}] = {r[i]!r}; all radii must be > 0")
+        raise PackingError(f"radius[{i}] = {float(r[i])!r}; all radii must be > 0")
     return r
 
 
@@ -143,7 +144,11 @@ def box_for_phi(radius, phi: float, aspect: float = 1.0) -> tuple[float, float]:
     r = _check_radius(radius)
     if not (isinstance(phi, (int, float, np.floating, np.integer)) and 0.0 < phi < 1.0):
         raise PackingError(f"phi = {phi!r}; the packing fraction must satisfy 0 < phi < 1")
-    if not (math.isfinite(aspect) and aspect > 0):
+    try:
+        ok = math.isfinite(float(aspect)) and float(aspect) > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise PackingError(f"aspect = {aspect!r}; the aspect ratio Ly/Lx must be finite and > 0")
     area = math.pi * float(np.sum(r * r))
     lx = math.sqrt(area / (float(phi) * float(aspect)))
@@ -169,7 +174,7 @@ def _pairs(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float):
     if n <= _BRUTE_FORCE_N:
         i, j = np.triu_indices(n, k=1)
     else:
-        tree = cKDTree(xw, boxsize=box)
+        tree = cKDTree(xw, boxsize=box, balanced_tree=False, compact_nodes=False)
         p = tree.query_pairs(r=2.0 * float(r.max()) + reach, output_type="ndarray")
         if p.size == 0:
             return np.empty(0, np.intp), np.empty(0, np.intp)
@@ -257,10 +262,9 @@ class _Soft:
             d = self.BT @ self.x
             self.shift = -self.box * np.rint(d / self.box)
         self.rebuilds += 1
-        # Allowed motion before the list may miss a contact.
-        self.max_disp2 = (0.5 * self.skin) ** 2
 
     def maybe_rebuild(self):
+        """Rebuild once motion plus growth may have used up the skin."""
         if self.brute:
             return
         grow = (self.scale - self.scale_ref) * 2.0 * float(self.r.max())
@@ -277,6 +281,7 @@ class _Soft:
         else:
             d -= self.box * np.rint(d / self.box)
         dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        np.maximum(dist, 1e-12, out=dist)  # coincident centres: no NaN, no force
         delta = self.scale * self.sij - dist
         np.maximum(delta, 0.0, out=delta)
         maxrel = float((delta * self.inv_rmin).max(initial=0.0)) / self.scale
@@ -411,20 +416,23 @@ def make_packing(
         raise PackingError(f"overlap_tol = {overlap_tol!r}; it must satisfy 0 < overlap_tol < 1")
     if max_seconds is None:
         max_seconds = 10.0 + n / 125.0
-    if not (max_seconds > 0):
-        raise PackingError(f"max_seconds = {max_seconds!r}; it must be > 0")
     try:
-        rng = np.random.default_rng(seed)
-    except (TypeError, ValueError) as exc:
-        raise PackingError(f"seed = {seed!r}; it must be a non-negative integer") from exc
+        max_seconds = float(max_seconds)
+    except (TypeError, ValueError):
+        max_seconds = math.nan
+    if not max_seconds > 0:
+        raise PackingError(f"max_seconds = {max_seconds!r}; it must be a number > 0 (or None)")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise PackingError(f"seed = {seed!r}; it must be a non-negative integer")
+    rng = np.random.default_rng(int(seed))
 
-    deadline = time.perf_counter() + float(max_seconds)
+    deadline = time.perf_counter() + max_seconds
     unit = float(np.mean(r))  # internal length unit: the mean radius
     rs, bs = r / unit, b / unit
     if n == 1:
         return _wrap(rng.random((1, 2)) * b, b)
 
-    best = None  # (status, maxrel, phi_est) of the least-overlapping failed attempt
+    best = ("time", math.inf)  # (status, max overlap) of the best failed attempt
     for attempt in range(_MAX_ATTEMPTS):
         slow = min(attempt + 1, 4)  # retries compress more slowly (they jam later)
         status, maxrel, x = _attempt(rs, bs, phi, 0.5 * tol, rng, slow, deadline)
@@ -434,13 +442,15 @@ def make_packing(
             if final <= tol:
                 return out
             status, maxrel = "steps", final  # pragma: no cover - 0.5 * tol margin
-        if best is None or maxrel < best[1]:
+        if maxrel < best[1]:
             best = (status, maxrel)
+        if status == "time":
+            break
         # Retry (new random start, slower compression) only close to the jamming
         # point of this attempt, which scatters ~ 1/sqrt(N); far above it is futile.
         # Its excess over jamming is estimated as phi * 4 <delta / (R_i + R_j)>.
         excess = 4.0 * phi * _mean_contact_overlap(x, rs, bs)
-        if status == "time" or excess > _RETRY_DPHI + 0.25 / math.sqrt(n):
+        if excess > _RETRY_DPHI + 0.25 / math.sqrt(n):
             break
     raise _failure(best, status == "time", attempt + 1, phi, tol, max_seconds)
 
@@ -483,9 +493,13 @@ def _failure(best, timed_out, attempts, phi, tol, max_seconds) -> PackingError:
         why = f"the disks jammed ({tries})"
     else:
         why = f"FIRE did not converge ({tries})"
+    kept = (
+        f"the best attempt kept a max overlap of {maxrel:.3g} R_small > {tol:g} R_small"
+        if math.isfinite(maxrel)
+        else "no attempt got to the final relaxation"
+    )
     return PackingError(
-        f"cannot pack phi = {phi:.4f} with overlap_tol = {tol:g}: {why}; the best attempt kept"
-        f" a max overlap of {maxrel:.3g} R_small > {tol:g} R_small. Random packings of the"
-        f" paper's bidisperse disks jam at phi_J ~ {PHI_JAMMING} (lower and scattered for"
-        " small N); use a lower phi."
+        f"cannot pack phi = {phi:.4f} with overlap_tol = {tol:g}: {why}; {kept}. Random"
+        f" packings of the paper's bidisperse disks jam at phi_J ~ {PHI_JAMMING} (lower and"
+        " scattered for small N); use a lower phi, or a larger max_seconds if timed out."
     )

@@ -98,6 +98,9 @@ INTEGRATION = {
 ENGINE = {
     "arch": Key(str, "cpu", lambda s: s in ("cpu", "gpu"), "'cpu' or 'gpu'"),
     "threads": Key(int, None, _pos, "a positive integer or null", nullable=True),
+    "structure": Key(str, "auto", lambda s: s in ("auto", "serial", "parallel"),
+                     "'auto' (serial on cpu, parallel on gpu), 'serial' (many steps per launch, half list) "
+                     "or 'parallel' (one launch per step, full list)"),
 }
 INITIAL = {
     "source": Key(str, "packing", lambda s: s in ("packing", "lammps", "hdf5"), "'packing', 'lammps' or 'hdf5'"),

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import integrate as K
+from . import integrate_parallel as P
 from ._taichi import ensure_init
 from .neighbours import grid_shape
 from .scene import Scene, SceneError
@@ -252,6 +253,9 @@ class Simulation:
             use_plate=int(bool(np.any(self._plate_on))),
         )
         self._euler = int(integ["integrator"] == "euler")
+        structure = sc["engine"]["structure"]
+        self.structure = structure if structure != "auto" else ("serial" if sc["engine"]["arch"] == "cpu"
+                                                                 else "parallel")
         self._tracer_internal = np.array([int(np.nonzero(st.tag == t)[0][0]) for t in self._tracer_ids],
                                          dtype=np.int32)
 
@@ -265,26 +269,75 @@ class Simulation:
         self.state.grow_capacity(needed)
         self._alloc_scratch()
 
-    def _common_args(self):
-        st = self.state  # flat views (no copies) for the kernels' flat indexing
-        return (st.x.reshape(-1), st.image.reshape(-1), st.x_ref.reshape(-1), st.v.reshape(-1), st.w,
-                st.f.reshape(-1), st.tq, st.radius, st.mass)
+    # The kernels index flat arrays (component a of particle i at 2i + a); these are views of
+    # the State's arrays, or their device copies when the arrays live on a GPU.
+    _STATE_ARRAYS = ("x", "image", "x_ref", "v", "w", "f", "tq", "radius", "mass")
+    _LIST_ARRAYS = ("nb_count", "nb_j", "nb_hist")
 
-    def _list_args(self):
+    def _host_arrays(self) -> dict:
         st = self.state
-        return (st.nb_count, st.nb_j.reshape(-1), st.nb_hist.reshape(-1), self._new_count,
-                self._new_j.reshape(-1), self._new_hist.reshape(-1),
-                self._cell_start, self._cell_cursor, self._cell_items, self._cell_of)
+        arrs = {k: getattr(st, k).reshape(-1) for k in self._STATE_ARRAYS + self._LIST_ARRAYS}
+        arrs.update(plate_hist=st.plate_hist.reshape(-1), hdtm=self._hdtm, hdti=self._hdti, drag=self._drag,
+                    driven=self._driven, plate_on=self._plate_on, new_count=self._new_count,
+                    new_j=self._new_j.reshape(-1), new_hist=self._new_hist.reshape(-1),
+                    cell_start=self._cell_start, cell_cursor=self._cell_cursor, cell_items=self._cell_items,
+                    cell_of=self._cell_of, params=self._params, stats=self._stats)
+        return arrs
+
+    def _to_device(self) -> dict:
+        """Kernel arguments: the host arrays themselves on the CPU (no copies), device copies on a GPU."""
+        host = self._host_arrays()
+        if self.scene["engine"]["arch"] == "cpu":
+            return host
+        import taichi as ti
+
+        dev = {}
+        for k, a in host.items():
+            d = ti.ndarray(dtype=ti.types.f64 if a.dtype == np.float64 else
+                           ti.types.f32 if a.dtype == np.float32 else
+                           ti.types.i64 if a.dtype == np.int64 else ti.types.i32, shape=a.shape)
+            d.from_numpy(a)
+            dev[k] = d
+        return dev
+
+    def _from_device(self, dev: dict) -> None:
+        if self.scene["engine"]["arch"] == "cpu":
+            return
+        for k, a in self._host_arrays().items():
+            a[...] = dev[k].to_numpy()
+
+    def _serial_args(self, a):
+        return (a["x"], a["image"], a["x_ref"], a["v"], a["w"], a["f"], a["tq"], a["radius"], a["mass"])
+
+    def _list_args(self, a):
+        return (a["nb_count"], a["nb_j"], a["nb_hist"], a["new_count"], a["new_j"], a["new_hist"],
+                a["cell_start"], a["cell_cursor"], a["cell_items"], a["cell_of"])
+
+    def _reset_stats(self):
+        self._stats[:] = 0
+        self._stats[K.ST_ERR_STEP] = self._stats[K.ST_ERR_PARTICLE] = np.iinfo(np.int64).max
+
+    def _step_parallel(self, a, step, setup):
+        f = self.flags
+        P.step_parallel(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
+                        a["plate_hist"], *self._list_args(a), a["params"], a["stats"], self.state.capacity, step,
+                        setup, self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy, f["friction"],
+                        f["use_drag"], f["use_drive"], f["use_plate"], self._euler)
 
     def setup(self) -> None:
         """Build the neighbour list and compute forces at (x, v) without a history increment."""
-        st = self.state
+        st, f = self.state, self.flags
         while True:
-            self._stats[:] = 0
-            K.setup_forces(*self._common_args(), self._drag, self._driven, self._plate_on,
-                           st.plate_hist.reshape(-1), *self._list_args(), self._params, self._stats, st.capacity, st.step, self.dt, self._F0, self._omega, self._Fc,
-                           self._ncx, self._ncy, self.flags["friction"], self.flags["use_drag"],
-                           self.flags["use_drive"], self.flags["use_plate"])
+            self._reset_stats()
+            a = self._to_device()
+            if self.structure == "parallel":
+                self._step_parallel(a, st.step, 1)
+            else:
+                K.setup_forces(*self._serial_args(a), a["drag"], a["driven"], a["plate_on"], a["plate_hist"],
+                               *self._list_args(a), a["params"], a["stats"], st.capacity, st.step, self.dt,
+                               self._F0, self._omega, self._Fc, self._ncx, self._ncy, f["friction"],
+                               f["use_drag"], f["use_drive"], f["use_plate"])
+            self._from_device(a)
             if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
                 self._grow(int(self._stats[K.ST_NEEDED]))
                 continue
@@ -295,8 +348,9 @@ class Simulation:
 
     # ------------------------------------------------------------------ stepping
     def advance(self, nsteps: int, tracer_buf: np.ndarray | None = None) -> None:
-        """Advance ``nsteps`` steps in one kernel launch (growing the history table if needed)."""
-        st = self.state
+        """Advance ``nsteps`` steps (one kernel launch on the serial structure, one per step on the
+        parallel one), growing the contact-history table and rerunning if it overflows."""
+        st, f = self.state, self.flags
         if not st.forces_valid:
             self.setup()
         use_tr = int(tracer_buf is not None)
@@ -304,13 +358,21 @@ class Simulation:
         buf = tracer_buf if use_tr else np.zeros((1, 1, 4), st.dtype)
         while True:
             snap = st.snapshot()
-            self._stats[:] = 0
+            self._reset_stats()
             t0 = time.perf_counter()
-            K.advance(*self._common_args(), self._hdtm, self._hdti, self._drag, self._driven, self._plate_on,
-                      st.plate_hist.reshape(-1), *self._list_args(), tr_ids, buf.reshape(-1), self._params,
-                      self._stats, st.capacity, st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy,
-                      self.flags["friction"], self.flags["use_drag"], self.flags["use_drive"],
-                      self.flags["use_plate"], use_tr, self._euler)
+            a = self._to_device()
+            if self.structure == "parallel":
+                for s in range(int(nsteps)):
+                    self._step_parallel(a, st.step + s + 1, 0)
+                    if use_tr:
+                        P.record_tracers(a["x"], a["image"], a["v"], tr_ids, buf.reshape(-1), a["params"], s)
+            else:
+                K.advance(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
+                          a["plate_hist"], *self._list_args(a), tr_ids, buf.reshape(-1), a["params"], a["stats"],
+                          st.capacity, st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc,
+                          self._ncx, self._ncy, f["friction"], f["use_drag"], f["use_drive"], f["use_plate"],
+                          use_tr, self._euler)
+            self._from_device(a)
             self.wall_time += time.perf_counter() - t0
             if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
                 st.restore(snap)

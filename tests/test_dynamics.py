@@ -153,3 +153,21 @@ def test_unstable_dt_refused_with_clear_message():
     _, scene = lammps_scene("mu1", dt=0.01)
     with pytest.raises(SceneError, match=r"integration.dt = 0.01: .*stability limit .* drag"):
         Simulation(scene)
+
+
+def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically():
+    """The GPU-style structure (full list, per-particle gather, parallel loops on all CPU threads)
+    gives the LAMMPS trajectory to ≤ 1e-8 and is deterministic despite thread scheduling."""
+    ref = np.load(LAMMPS / "ref_mu1_gt.npz")
+    runs = []
+    for _ in range(2):
+        _, scene = lammps_scene("mu1_gt")
+        sim = Simulation(scene.replace(engine={"structure": "parallel"}))
+        assert sim.structure == "parallel"
+        sim.advance(1000)
+        runs.append(sim.state.snapshot())
+        k = list(ref["step"]).index(1000)
+        np.testing.assert_allclose(sim.state.unwrapped_positions(), ref["x_unwrapped"][k], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(sim.state.angular_velocities(), ref["omega"][k], rtol=0, atol=1e-8)
+    for key in ("x", "v", "w", "nb_hist"):
+        assert np.array_equal(runs[0][key], runs[1][key]), key
