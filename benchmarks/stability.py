@@ -1,8 +1,8 @@
 """Critical Δt of each integrator, measured by bisection, against the analytic limits.
 
 Cases (all with ``integration.allow_unstable_dt: true``; a run is *unstable* if it stops with
-SimulationError or its largest speed grows to more than 10× that of the same run at a small,
-safely stable Δt):
+SimulationError or its largest energy (kinetic + normal spring, ~50 samples) grows to more than
+100× that of the same run at 0.25 × the analytic Δt):
 
 (a) undamped contact (γ_n = 0, no drag, no drive). Two free disks cannot stay in contact (they
     bounce apart within one contact time, too few steps to see an instability), so the contact
@@ -46,6 +46,11 @@ DATA200 = C.REPO / "tests" / "data" / "lammps" / "initial_n200.data"
 KN = 1000.0
 KT = 2.0 / 7.0 * KN
 INERTIA = 0.4
+#: energy growth (vs a run at 0.25 x the analytic limit) that counts as unstable. A real instability grows
+#: exponentially, so 100 vs 10 moves the result little, but 100 ignores the O(1) factors by which the energy
+#: computed from the *reported* velocity differs near the limit (full-step for velocity-Verlet, half-step for
+#: semi-implicit Euler).
+GROWTH = 100.0
 
 
 def sphere_mass(r):
@@ -108,9 +113,12 @@ def make_ring(path, overlap=0.05, u0=0.001, friction=False):
     x = np.array([[(k + 0.5) * a + (u0 if k % 2 == 0 else -u0), 2.0] for k in range(n)])
     v = np.zeros((n, 2))
     w = np.zeros(n)
-    if friction:  # excite the tangential/rotational modes too
-        v[:, 1] = [0.02, -0.02, 0.02, -0.02]
-        w[:] = [0.05, 0.03, -0.04, 0.01]
+    if friction:
+        # excite the tangential spring through a uniform spin (ω² = 10 k_t/m for this mode). A transverse (y)
+        # kick would instead trigger buckling: the compressed ring has negative transverse stiffness −k_n δ/r,
+        # and rolling motion does not load the tangential spring, so it converts the stored compression
+        # energy into motion at any Δt (seen: |v| 0.02 → 1.7).
+        w[:] = 0.5
     write_data(path, x, np.full(n, 0.5), (0.0, 0.0), (n * a, 4.0), types=np.ones(n, int), v=v, omega=w,
                n_types=2, title="4-disk ring (stability.py)")
     return x, np.full(n, 0.5), (n * a, 4.0)
@@ -170,13 +178,13 @@ def trial(case, dt, integrator, data, nsteps):
 
 
 def bisect(case, integrator, data, analytic, rel_tol):
-    """Largest stable Δt: stable = no SimulationError and max energy ≤ 10 × that of a run at 0.25 × analytic."""
+    """Largest stable Δt: stable = no SimulationError and max energy ≤ GROWTH × that of a run at 0.25 × analytic."""
     lo, hi = 0.25 * analytic, 2.5 * analytic
     n_at = lambda dt: case.get("nsteps") or int(math.ceil(case["t_run"] / dt))  # noqa: E731
     eref = trial(case, lo, integrator, data, n_at(lo))
     if not math.isfinite(eref):
         raise RuntimeError(f"{case['name']}: unstable at 0.25 x analytic ({lo:g})")
-    stable = lambda dt: trial(case, dt, integrator, data, n_at(dt)) <= 10 * eref  # noqa: E731
+    stable = lambda dt: trial(case, dt, integrator, data, n_at(dt)) <= GROWTH * eref  # noqa: E731
     if stable(hi):
         return dict(measured=float("nan"), note=f"still stable at {hi:g}", trials=2)
     trials = 2
@@ -193,6 +201,35 @@ def bisect(case, integrator, data, analytic, rel_tol):
 def combined_limit(omega0, c):
     """VV (half-step velocity in damping) on ü = −ω₀² u − c u̇ is stable for h²ω₀² + 2hc < 4."""
     return (-c + math.sqrt(c * c + 4 * omega0 * omega0)) / (omega0 * omega0)
+
+
+T_C0 = math.pi / math.sqrt(KN / (sphere_mass(0.5) / 2))  # undamped small–small contact time
+
+
+def collision_heating(dts, nphase):
+    """Energy ratio e² of an undamped head-on collision vs Δt, over impact phases (the gap at the start)."""
+    import numpy as np
+
+    from taichi_gran import Scene, Simulation
+    from taichi_gran.lammps_io import write_data
+
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / "pair.data"
+        for dt in dts:
+            ratios = []
+            for g in (np.arange(nphase) + 0.5) / nphase * dt + 0.01:  # relative speed 1: gap g closes in g
+                write_data(p, [[6 - 0.5 - g / 2, 6.0], [6 + 0.5 + g / 2, 6.0]], [0.5, 0.5], (0.0, 0.0), (12.0, 12.0),
+                           types=[1, 1], v=[[0.5, 0.0], [-0.5, 0.0]], omega=[0.0, 0.0], n_types=2)
+                d = C.paper_scene_dict(data=str(p), dt=dt, allow_unstable=True, omega=2 * math.pi / (1000 * dt),
+                                       mu=0.0, gamma_n=0.0, drag=0.0, F0=0.0)
+                sim = Simulation(Scene.from_dict(d))
+                sim.advance(int(math.ceil((0.03 + 3 * T_C0) / dt)))
+                v = sim.state.velocities()
+                ratios.append(float((v[1, 0] - v[0, 0]) ** 2))
+            out.append(dict(dt=dt, ratios=ratios, mean=float(np.mean(ratios)), min=float(np.min(ratios)),
+                            max=float(np.max(ratios))))
+    return out
 
 
 def make_jammed(path, tmp, phi=0.86):
@@ -277,12 +314,18 @@ def main(argv=None):
                 rows.append(row)
                 print(f"{case['name']:66s} {integ:16s} measured {res['measured']:.5f}  analytic "
                       f"{case['analytic']:.5f}  ratio {row['ratio']:.4f}", flush=True)
+    heat = collision_heating([0.004, 0.008, 0.012, 0.014, 0.016, 0.018, 0.02, 0.025, 0.03], 4 if args.quick else 16)
     table = [[r["case"], "VV" if r["integrator"] == "velocity_verlet" else "semi-impl. Euler",
               f"{r['measured_dt']:.5f}", f"{r['analytic_dt']:.5f}", f"{r['ratio']:.3f}",
               (f"Δt γ/m = {r['measured_dt_gamma_over_m']:.3f}; " if "measured_dt_gamma_over_m" in r else "")
               + r["formula"]] for r in rows]
     print("\n" + C.fmt_table(table, ["case", "integrator", "measured Δt_c", "analytic Δt_c", "measured/analytic",
                                      "analytic from"]))
+    print("\n(d) two small disks, head-on, γ_n = 0 (exact e = 1): energy after/before a collision, over "
+          f"{len(heat[0]['ratios'])} impact phases (initial gap uniform in one step of travel)")
+    print(C.fmt_table([[f"{h['dt']:.3f}", f"{h['dt'] / T_C0:.2f}", f"{h['mean']:.4f}", f"{h['min']:.4f}",
+                        f"{h['max']:.4f}"] for h in heat],
+                      ["Δt", "Δt / t_c", "mean e²", "min e²", "max e²"]))
     keys = list(dict.fromkeys(k for r in rows for k in r))
     with open(C.HERE / "stability.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)

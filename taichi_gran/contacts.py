@@ -22,14 +22,14 @@ vec2 = ti.math.vec2
 
 
 @ti.func
-def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec2,
+def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
                kn, kt, gamma_n, gamma_t, mu, dt, update_history: ti.i32, friction: ti.template()):
     """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²).
 
     Args:
         d: del = x_i − x_j (minimum image); rsq = d·d.
         vi, vj, wi, wj: velocities and ω_z (half-step values inside a step).
-        ri, rj, mi, mj: radii and masses.
+        ri, rj: radii; meff: m_i m_j/(m_i + m_j) (the caller may cache it per list entry).
         xi: the stored tangential history ξ of the pair (owner i's sign convention).
         update_history: 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
         friction: static; False drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too).
@@ -43,7 +43,6 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec
     rsqinv = 1.0 / rsq
     vr = vi - vj
     vnnr = vr[0] * d[0] + vr[1] * d[1]
-    meff = mi * mj / (mi + mj)
     damp = meff * gamma_n * vnnr * rsqinv
     ccel = kn * (ri + rj - r) * rinv - damp
     fs = vec2(0.0, 0.0)
@@ -57,7 +56,7 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec
         vtr = vec2(vt[0] + d[1] * wr3, vt[1] - d[0] * wr3)
         if update_history:
             xi_new = xi_new + vtr * dt
-        shrmag = ti.sqrt(xi_new.dot(xi_new))
+        shrmag2 = xi_new.dot(xi_new)  # LAMMPS tests shrmag = sqrt(.) != 0: the same as shrmag² != 0
         rsht = (xi_new[0] * d[0] + xi_new[1] * d[1]) * rsqinv
         if update_history:
             xi_new = xi_new - rsht * d
@@ -65,7 +64,7 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, mi, mj, xi: vec
         fsmag = ti.sqrt(fs.dot(fs))
         fn = mu * ti.abs(ccel * r)
         if fsmag > fn:
-            if shrmag != 0.0:
+            if shrmag2 != 0.0:
                 xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
                 fs = fs * (fn / fsmag)
             else:
@@ -89,12 +88,12 @@ def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti
     xi_new = xi
     if update_history:
         xi_new = xi + v * dt
-    shrmag = ti.sqrt(xi_new.dot(xi_new))
+    shrmag2 = xi_new.dot(xi_new)
     fs = -(kt * xi_new + m * gamma_t * v)
     fsmag = ti.sqrt(fs.dot(fs))
     fn = mu * m * g
     if fsmag > fn:
-        if shrmag != 0.0:
+        if shrmag2 != 0.0:
             xi_new = (fn / fsmag) * (xi_new + m * gamma_t * v / kt) - m * gamma_t * v / kt
             fs = fs * (fn / fsmag)
         else:

@@ -41,8 +41,8 @@ nd = ti.types.ndarray()
 @ti.func
 def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(),
                 radius: ti.template(), mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(),
-                nb_hist: ti.template(), params: ti.template(), stats: ti.template(), n: ti.i32, cap: ti.i32,
-                step: ti.i64, update_history: ti.i32, friction: ti.template()):
+                nb_hist: ti.template(), nb_meff: ti.template(), params: ti.template(), stats: ti.template(),
+                n: ti.i32, cap: ti.i32, step: ti.i64, update_history: ti.i32, friction: ti.template()):
     """Accumulate all pair forces and torques (serial half list, Newton's third law).
 
     The force on the owner i is summed in registers and stored once; partners j receive
@@ -57,7 +57,6 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
         vi = vec2(v[2 * i], v[2 * i + 1])
         wi = w[i]
         ri = radius[i]
-        mi = mass[i]
         fi = vec2(f[2 * i], f[2 * i + 1])
         ti_acc = tq[i]
         for k in range(nb_count[i]):
@@ -70,7 +69,7 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
             if rsq < radsum * radsum:
                 contacts += 1
                 hist = vec2(nb_hist[2 * e], nb_hist[2 * e + 1])
-                F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), wi, w[j], ri, rj, mi, mass[j],
+                F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), wi, w[j], ri, rj, nb_meff[e],
                                            hist, kn, kt, gn, gt, mu, dt, update_history, friction)
                 fi += F
                 f[2 * j] -= F[0]
@@ -129,7 +128,7 @@ def drive_force(t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64) -> ti.f64:
 @ti.kernel
 def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
                  drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
-                 nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
+                 nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
                  params: nd, stats: nd, cap: ti.i32, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64,
                  Fc: ti.f64, ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
@@ -138,7 +137,7 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
     n = radius.shape[0]
     ti.loop_config(serialize=True)
     for _ in range(1):
-        needed = build_half_list(x, image, x_ref, radius, nb_count, nb_j, nb_hist, new_count, new_j, new_hist,
+        needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j, new_hist,
                                  cell_start, cell_cursor, cell_items, cell_of, n, cap,
                                  params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
         if needed > 0:
@@ -150,7 +149,7 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
                 f[2 * i] = 0.0
                 f[2 * i + 1] = 0.0
                 tq[i] = 0.0
-            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, cap, step0, 0,
+            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, stats, n, cap, step0, 0,
                         friction)
             fy = drive_force(ti.cast(step0, ti.f64) * dt64, F0, omega, Fc)
             for i in range(n):
@@ -161,7 +160,7 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
 @ti.kernel
 def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
             hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
-            nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
+            nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
             cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
             tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd, cap: ti.i32,
             step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
@@ -204,7 +203,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
         # 2. neighbour list
         overflow = 0
         if rebuild:
-            needed = build_half_list(x, image, x_ref, radius, nb_count, nb_j, nb_hist, new_count, new_j,
+            needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
                                      new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap,
                                      params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
             if needed > 0:
@@ -217,7 +216,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
         if overflow:
             break
         # 3. pair forces at (x_{n+1}, v_{n+1/2}, ω_{n+1/2})
-        pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, params, stats, n, cap, step, 1,
+        pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, stats, n, cap, step, 1,
                     friction)
         # 4.–5. external forces and the second half kick in one pass; catch a blow-up where it shows
         fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)

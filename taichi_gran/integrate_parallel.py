@@ -167,8 +167,9 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 if rsq < radsum * radsum:
                     cnt += 1
                     hist = vec2(nb_hist[2 * e], nb_hist[2 * e + 1])
+                    meff = mass[i] * mass[j] / (mass[i] + mass[j])
                     F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), w[i], w[j], ri, radius[j],
-                                               mass[i], mass[j], hist, params[P_KN], params[P_KT], params[P_GN],
+                                               meff, hist, params[P_KN], params[P_KT], params[P_GN],
                                                params[P_GT], params[P_MU], dt, 1 - setup, friction)
                     fi += F
                     if ti.static(friction):

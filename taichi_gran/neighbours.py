@@ -67,7 +67,8 @@ def wrap_into_box(x: ti.template(), image: ti.template(), n: ti.i32, lx, ly):
 
 @ti.func
 def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template(), radius: ti.template(),
-                    nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
+                    mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
+                    nb_meff: ti.template(),
                     new_count: ti.template(), new_j: ti.template(), new_hist: ti.template(),
                     cell_start: ti.template(), cell_cursor: ti.template(), cell_items: ti.template(),
                     cell_of: ti.template(), n: ti.i32, cap: ti.i32, lx, ly, skin, ncx: ti.i32,
@@ -143,6 +144,7 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
             for k in range(new_count[i]):
                 e = i * cap + k
                 nb_j[e] = new_j[e]
+                nb_meff[e] = mass[i] * mass[new_j[e]] / (mass[i] + mass[new_j[e]])  # m_eff cached per entry
                 nb_hist[2 * e] = new_hist[2 * e]
                 nb_hist[2 * e + 1] = new_hist[2 * e + 1]
             x_ref[2 * i] = x[2 * i]

@@ -374,8 +374,11 @@ def make_packing(
     ``numpy.random.default_rng(seed)`` with the radii shrunk to phi = 0.70, FIRE
     minimisation (Bitzek et al. 2006), then compression to the requested radii by
     constant-temperature MD while the radii grow (a soft Lubachevsky-Stillinger
-    protocol, which jams later than a plain quench), then FIRE until the overlaps
-    are gone. Deterministic: the same inputs give the same bits on the same machine.
+    protocol, which jams later than a plain quench), then FIRE until the largest
+    overlap is <= overlap_tol / 2. An attempt that jams close to its jamming point
+    is retried from new random positions with slower compression (at most 16,
+    within max_seconds). Deterministic: the same inputs give the same bits on the
+    same machine (time only decides whether it gives up).
 
     Tolerance: on return every pair (minimum image) satisfies
     ``R_i + R_j - r_ij <= overlap_tol * min(R_i, R_j)`` (checked afresh before
@@ -501,5 +504,5 @@ def _failure(best, timed_out, attempts, phi, tol, max_seconds) -> PackingError:
     return PackingError(
         f"cannot pack phi = {phi:.4f} with overlap_tol = {tol:g}: {why}; {kept}. Random"
         f" packings of the paper's bidisperse disks jam at phi_J ~ {PHI_JAMMING} (lower and"
-        " scattered for small N); use a lower phi, or a larger max_seconds if timed out."
+        f" scattered for small N); use a lower phi{' or a larger max_seconds' if timed_out else ''}."
     )

@@ -106,7 +106,7 @@ INITIAL = {
     "source": Key(str, "packing", lambda s: s in ("packing", "lammps", "hdf5"), "'packing', 'lammps' or 'hdf5'"),
     "path": Key(str, None, None, "", nullable=True),
     "frame": Key(int, -1),
-    "overlap_tol": Key(FLOAT, 1e-3, _pos, "> 0 (largest overlap / smaller radius after packing)"),
+    "overlap_tol": Key(FLOAT, 1e-3, lambda x: 0 < x < 1, "0 < overlap_tol < 1 (largest overlap / smaller radius after packing)"),
     "velocity": Key(str, "zero", lambda s: s in ("zero", "keep"), "'zero' or 'keep' (from the source file)"),
 }
 OUTPUT = {

@@ -261,6 +261,10 @@ class Simulation:
 
     def _alloc_scratch(self):
         st = self.state
+        # m_eff of each list entry, derived from the list (the kernels refresh it at every rebuild)
+        m = st.mass
+        mj = m[st.nb_j]
+        self._nb_meff = (m[:, None] * mj / (m[:, None] + mj)).astype(st.dtype)
         self._new_count = np.zeros(st.n, np.int32)
         self._new_j = np.zeros_like(st.nb_j)
         self._new_hist = np.zeros_like(st.nb_hist)
@@ -280,6 +284,7 @@ class Simulation:
         arrs.update(plate_hist=st.plate_hist.reshape(-1), hdtm=self._hdtm, hdti=self._hdti, drag=self._drag,
                     driven=self._driven, plate_on=self._plate_on, new_count=self._new_count,
                     new_j=self._new_j.reshape(-1), new_hist=self._new_hist.reshape(-1),
+                    nb_meff=self._nb_meff.reshape(-1),
                     cell_start=self._cell_start, cell_cursor=self._cell_cursor, cell_items=self._cell_items,
                     cell_of=self._cell_of, params=self._params, stats=self._stats)
         return arrs
@@ -309,8 +314,9 @@ class Simulation:
     def _serial_args(self, a):
         return (a["x"], a["image"], a["x_ref"], a["v"], a["w"], a["f"], a["tq"], a["radius"], a["mass"])
 
-    def _list_args(self, a):
-        return (a["nb_count"], a["nb_j"], a["nb_hist"], a["new_count"], a["new_j"], a["new_hist"],
+    def _list_args(self, a, meff=True):
+        cached = (a["nb_meff"],) if meff else ()  # the serial list caches m_eff per entry
+        return (a["nb_count"], a["nb_j"], a["nb_hist"], *cached, a["new_count"], a["new_j"], a["new_hist"],
                 a["cell_start"], a["cell_cursor"], a["cell_items"], a["cell_of"])
 
     def _reset_stats(self):
@@ -320,7 +326,8 @@ class Simulation:
     def _step_parallel(self, a, step, setup):
         f = self.flags
         P.step_parallel(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
-                        a["plate_hist"], *self._list_args(a), a["params"], a["stats"], self.state.capacity, step,
+                        a["plate_hist"], *self._list_args(a, meff=False), a["params"], a["stats"],
+                        self.state.capacity, step,
                         setup, self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy, f["friction"],
                         f["use_drag"], f["use_drive"], f["use_plate"], self._euler)
 
