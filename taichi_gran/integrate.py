@@ -120,6 +120,53 @@ def external_force_on(i, v: ti.template(), f: ti.template(), mass: ti.template()
 
 
 @ti.func
+def kick_drift(i, x: ti.template(), x_ref: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(),
+               tq: ti.template(), hdtm: ti.template(), hdti: ti.template(), dt, kick1, friction: ti.template()):
+    """First half kick (``kick1`` = 2: the full kick of semi-implicit Euler) and drift of particle i;
+    clears its force and torque for the next evaluation. Returns its squared displacement since the
+    last list build."""
+    hm = kick1 * hdtm[i]
+    v[2 * i] += hm * f[2 * i]
+    v[2 * i + 1] += hm * f[2 * i + 1]
+    x[2 * i] += dt * v[2 * i]
+    x[2 * i + 1] += dt * v[2 * i + 1]
+    if ti.static(friction):
+        w[i] += kick1 * hdti[i] * tq[i]
+        tq[i] = 0.0
+    f[2 * i] = 0.0
+    f[2 * i + 1] = 0.0
+    dx = x[2 * i] - x_ref[2 * i]
+    dy = x[2 * i + 1] - x_ref[2 * i + 1]
+    return dx * dx + dy * dy
+
+
+@ti.func
+def second_kick(i, v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(), hdtm: ti.template(),
+                hdti: ti.template(), friction: ti.template(), euler: ti.template()):
+    """Second half kick of particle i (none for semi-implicit Euler). Returns its squared speed."""
+    if ti.static(not euler):
+        v[2 * i] += hdtm[i] * f[2 * i]
+        v[2 * i + 1] += hdtm[i] * f[2 * i + 1]
+        if ti.static(friction):
+            w[i] += hdti[i] * tq[i]
+    return v[2 * i] * v[2 * i] + v[2 * i + 1] * v[2 * i + 1]
+
+
+@ti.func
+def store_tracers(x: ti.template(), image: ti.template(), v: ti.template(), tracer_ids: ti.template(),
+                  tracer_buf: ti.template(), params: ti.template(), s):
+    """Store unwrapped x, y, v_x, v_y of the tracer particles as sample ``s`` of the chunk."""
+    nt = tracer_ids.shape[0]
+    for q in range(nt):
+        i = tracer_ids[q]
+        b = 4 * (s * nt + q)
+        tracer_buf[b] = x[2 * i] + image[2 * i] * params[P_LX]
+        tracer_buf[b + 1] = x[2 * i + 1] + image[2 * i + 1] * params[P_LY]
+        tracer_buf[b + 2] = v[2 * i]
+        tracer_buf[b + 3] = v[2 * i + 1]
+
+
+@ti.func
 def drive_force(t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64) -> ti.f64:
     """F0 sin(ωt) + F_c, in float64 whatever the precision: ω t grows to ~1e6 over a long run."""
     return F0 * ti.sin(omega * t) + Fc
@@ -175,7 +222,6 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
     second is skipped.
     """
     n = radius.shape[0]
-    nt = tracer_ids.shape[0]
     dt = params[P_DT]
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
     vmax2 = params[P_VMAX] * params[P_VMAX]
@@ -186,19 +232,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
         # 1. first half kick and drift; track the largest displacement since the build
         rebuild = 0
         for i in range(n):
-            hm = kick1 * hdtm[i]
-            v[2 * i] += hm * f[2 * i]
-            v[2 * i + 1] += hm * f[2 * i + 1]
-            x[2 * i] += dt * v[2 * i]
-            x[2 * i + 1] += dt * v[2 * i + 1]
-            if ti.static(friction):
-                w[i] += kick1 * hdti[i] * tq[i]
-                tq[i] = 0.0
-            f[2 * i] = 0.0
-            f[2 * i + 1] = 0.0
-            dx = x[2 * i] - x_ref[2 * i]
-            dy = x[2 * i + 1] - x_ref[2 * i + 1]
-            if dx * dx + dy * dy > trig:
+            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, kick1, friction) > trig:
                 rebuild = 1
         # 2. neighbour list
         overflow = 0
@@ -223,25 +257,14 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
         for i in range(n):
             external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
                               use_drag, use_drive, use_plate)
-            if ti.static(not euler):
-                v[2 * i] += hdtm[i] * f[2 * i]
-                v[2 * i + 1] += hdtm[i] * f[2 * i + 1]
-                if ti.static(friction):
-                    w[i] += hdti[i] * tq[i]
-            sp2 = v[2 * i] * v[2 * i] + v[2 * i + 1] * v[2 * i + 1]
+            sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, euler)
             if not (sp2 <= vmax2):  # also true for NaN
                 if stats[ST_ERROR] == ERR_NONE:
                     stats[ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
                     stats[ST_ERR_STEP] = step
                     stats[ST_ERR_PARTICLE] = i
         if ti.static(use_tracers):
-            for q in range(nt):
-                i = tracer_ids[q]
-                b = 4 * (s * nt + q)
-                tracer_buf[b] = x[2 * i] + image[2 * i] * params[P_LX]
-                tracer_buf[b + 1] = x[2 * i + 1] + image[2 * i + 1] * params[P_LY]
-                tracer_buf[b + 2] = v[2 * i]
-                tracer_buf[b + 3] = v[2 * i + 1]
+            store_tracers(x, image, v, tracer_ids, tracer_buf, params, s)
         stats[ST_STEPS] = s + 1
         if stats[ST_ERROR] != ERR_NONE:
             break

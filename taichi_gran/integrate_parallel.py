@@ -20,8 +20,8 @@ from .contacts import pair_force, plate_force
 from .integrate import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, P_DT, P_GN, P_GT, P_KN,
                         P_KT, P_LX, P_LY, P_MAXOVL, P_MU, P_PG, P_PGT, P_PKT, P_PMU, P_SKIN, P_VMAX, ST_CONTACTS,
                         ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_FLAG, ST_NEEDED, ST_REBUILDS, ST_STEPS,
-                        drive_force, external_force_on)
-from .neighbours import min_image
+                        drive_force, external_force_on, kick_drift, second_kick, store_tracers)
+from .neighbours import min_image, wrap_particle
 
 vec2 = ti.math.vec2
 nd = ti.types.ndarray()
@@ -47,23 +47,14 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     n = radius.shape[0]
     lx, ly, dt = params[P_LX], params[P_LY], params[P_DT]
     kick1 = 2.0 if ti.static(euler) else 1.0
+    trig = 0.25 * params[P_SKIN] * params[P_SKIN]
     # 1. first kick and drift (not in setup); flag a rebuild
     for i in range(n):
         if stats[ST_ERROR] == ERR_NONE:
             if setup:
                 stats[ST_FLAG] = 1
-            else:
-                hm = kick1 * hdtm[i]
-                v[2 * i] += hm * f[2 * i]
-                v[2 * i + 1] += hm * f[2 * i + 1]
-                x[2 * i] += dt * v[2 * i]
-                x[2 * i + 1] += dt * v[2 * i + 1]
-                if ti.static(friction):
-                    w[i] += kick1 * hdti[i] * tq[i]
-                dx = x[2 * i] - x_ref[2 * i]
-                dy = x[2 * i + 1] - x_ref[2 * i + 1]
-                if dx * dx + dy * dy > 0.25 * params[P_SKIN] * params[P_SKIN]:
-                    stats[ST_FLAG] = 1  # every writer stores the same value
+            elif kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, kick1, friction) > trig:
+                stats[ST_FLAG] = 1  # every writer stores the same value
     # 2. rebuild: wrap, bin (counts), prefix sum, fill cells, full list sorted by partner
     ncell = ncx * ncy
     for c in range(ncell + 1):
@@ -71,16 +62,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             cell_start[c] = 0
     for i in range(n):
         if stats[ST_FLAG] and stats[ST_ERROR] == ERR_NONE:
-            for a in ti.static(range(2)):
-                side = lx if a == 0 else ly
-                if x[2 * i + a] < 0.0:
-                    x[2 * i + a] += side
-                    image[2 * i + a] -= 1
-                if x[2 * i + a] >= side:
-                    x[2 * i + a] -= side
-                    image[2 * i + a] += 1
-                if x[2 * i + a] >= side:
-                    x[2 * i + a] = 0.0
+            wrap_particle(i, x, image, lx, ly)
             cx = ti.min(ti.cast(x[2 * i] / lx * ncx, ti.i32), ncx - 1)
             cy = ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1)
             cell_of[i] = cy * ncx + cx
@@ -194,12 +176,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1 - setup,
                               use_drag, use_drive, use_plate)
             if not setup:
-                if ti.static(not euler):
-                    v[2 * i] += hdtm[i] * f[2 * i]
-                    v[2 * i + 1] += hdtm[i] * f[2 * i + 1]
-                    if ti.static(friction):
-                        w[i] += hdti[i] * tq[i]
-                sp2 = v[2 * i] * v[2 * i] + v[2 * i + 1] * v[2 * i + 1]
+                sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, euler)
                 if not (sp2 <= vmax2):
                     _fail(stats, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)
     for _ in range(1):
@@ -209,12 +186,5 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
 
 @ti.kernel
 def record_tracers(x: nd, image: nd, v: nd, tracer_ids: nd, tracer_buf: nd, params: nd, s: ti.i32):
-    """Store unwrapped x, y, v_x, v_y of the tracers for step ``s`` of the chunk."""
-    nt = tracer_ids.shape[0]
-    for q in range(nt):
-        i = tracer_ids[q]
-        b = 4 * (s * nt + q)
-        tracer_buf[b] = x[2 * i] + image[2 * i] * params[P_LX]
-        tracer_buf[b + 1] = x[2 * i + 1] + image[2 * i + 1] * params[P_LY]
-        tracer_buf[b + 2] = v[2 * i]
-        tracer_buf[b + 3] = v[2 * i + 1]
+    """Store the tracers of step ``s`` of the chunk (one small launch per step)."""
+    store_tracers(x, image, v, tracer_ids, tracer_buf, params, s)

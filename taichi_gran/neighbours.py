@@ -50,19 +50,25 @@ def min_image(d: vec2, lx, ly) -> vec2:
 
 
 @ti.func
+def wrap_particle(i, x: ti.template(), image: ti.template(), lx, ly):
+    """Wrap particle i into [0, L) and count its images (LAMMPS ``domain->pbc``, rebuild steps only)."""
+    for a in ti.static(range(2)):
+        side = lx if a == 0 else ly
+        if x[2 * i + a] < 0.0:
+            x[2 * i + a] += side
+            image[2 * i + a] -= 1
+        if x[2 * i + a] >= side:
+            x[2 * i + a] -= side
+            image[2 * i + a] += 1
+        if x[2 * i + a] >= side:  # x in (-ulp, 0) wrapped onto L itself
+            x[2 * i + a] = 0.0
+
+
+@ti.func
 def wrap_into_box(x: ti.template(), image: ti.template(), n: ti.i32, lx, ly):
-    """Wrap positions into [0, L) and count images (LAMMPS ``domain->pbc``, rebuild steps only)."""
+    """Wrap every particle into the box."""
     for i in range(n):
-        for a in ti.static(range(2)):
-            side = lx if a == 0 else ly
-            if x[2 * i + a] < 0.0:
-                x[2 * i + a] += side
-                image[2 * i + a] -= 1
-            if x[2 * i + a] >= side:
-                x[2 * i + a] -= side
-                image[2 * i + a] += 1
-            if x[2 * i + a] >= side:  # x in (-ulp, 0) wrapped onto L itself
-                x[2 * i + a] = 0.0
+        wrap_particle(i, x, image, lx, ly)
 
 
 @ti.func
