@@ -29,6 +29,9 @@ vec2 = ti.math.vec2
 # stats[] slots, written by the kernels
 ST_STEPS, ST_REBUILDS, ST_ERROR, ST_ERR_STEP, ST_ERR_PARTICLE, ST_NEEDED, ST_CONTACTS, ST_FLAG = range(8)
 ERR_NONE, ERR_OVERFLOW, ERR_NONFINITE, ERR_OVERLAP, ERR_SPEED = range(5)
+# integrators (compile-time)
+VELOCITY_VERLET, SEMI_IMPLICIT_EULER, EXPLICIT_EULER = range(3)
+INTEGRATORS = {"velocity_verlet": VELOCITY_VERLET, "euler": SEMI_IMPLICIT_EULER, "explicit_euler": EXPLICIT_EULER}
 
 # params[] slots (floats, in the state's precision)
 (P_LX, P_LY, P_DT, P_SKIN, P_KN, P_KT, P_GN, P_GT, P_MU,
@@ -121,17 +124,25 @@ def external_force_on(i, v: ti.template(), f: ti.template(), mass: ti.template()
 
 @ti.func
 def kick_drift(i, x: ti.template(), x_ref: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(),
-               tq: ti.template(), hdtm: ti.template(), hdti: ti.template(), dt, kick1, friction: ti.template()):
-    """First half kick (``kick1`` = 2: the full kick of semi-implicit Euler) and drift of particle i;
-    clears its force and torque for the next evaluation. Returns its squared displacement since the
-    last list build."""
-    hm = kick1 * hdtm[i]
-    v[2 * i] += hm * f[2 * i]
-    v[2 * i + 1] += hm * f[2 * i + 1]
-    x[2 * i] += dt * v[2 * i]
-    x[2 * i + 1] += dt * v[2 * i + 1]
+               tq: ti.template(), hdtm: ti.template(), hdti: ti.template(), dt, friction: ti.template(),
+               method: ti.template()):
+    """First kick and drift of particle i; clears its force and torque for the next evaluation.
+
+    ``method``: VELOCITY_VERLET (half kick, drift), SEMI_IMPLICIT_EULER (full kick, drift with the
+    new velocity) or EXPLICIT_EULER (drift with the old velocity, full kick). Returns the squared
+    displacement since the last list build.
+    """
+    kick = 1.0 if ti.static(method == VELOCITY_VERLET) else 2.0
+    if ti.static(method == EXPLICIT_EULER):
+        x[2 * i] += dt * v[2 * i]
+        x[2 * i + 1] += dt * v[2 * i + 1]
+    v[2 * i] += kick * hdtm[i] * f[2 * i]
+    v[2 * i + 1] += kick * hdtm[i] * f[2 * i + 1]
+    if ti.static(method != EXPLICIT_EULER):
+        x[2 * i] += dt * v[2 * i]
+        x[2 * i + 1] += dt * v[2 * i + 1]
     if ti.static(friction):
-        w[i] += kick1 * hdti[i] * tq[i]
+        w[i] += kick * hdti[i] * tq[i]
         tq[i] = 0.0
     f[2 * i] = 0.0
     f[2 * i + 1] = 0.0
@@ -142,9 +153,9 @@ def kick_drift(i, x: ti.template(), x_ref: ti.template(), v: ti.template(), w: t
 
 @ti.func
 def second_kick(i, v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(), hdtm: ti.template(),
-                hdti: ti.template(), friction: ti.template(), euler: ti.template()):
-    """Second half kick of particle i (none for semi-implicit Euler). Returns its squared speed."""
-    if ti.static(not euler):
+                hdti: ti.template(), friction: ti.template(), method: ti.template()):
+    """Second half kick of particle i (velocity-Verlet only). Returns its squared speed."""
+    if ti.static(method == VELOCITY_VERLET):
         v[2 * i] += hdtm[i] * f[2 * i]
         v[2 * i + 1] += hdtm[i] * f[2 * i + 1]
         if ti.static(friction):
@@ -212,27 +223,25 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
             tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd, cap: ti.i32,
             step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
             ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
-            use_plate: ti.template(), use_tracers: ti.template(), euler: ti.template()):
+            use_plate: ti.template(), use_tracers: ti.template(), method: ti.template()):
     """Advance ``nsteps`` steps from step ``step0`` (serial; stops early on an error in ``stats``).
 
     All per-particle arrays are flat (component a of particle i at 2i + a): flat indexing
     measured ~2.5× faster than 2D ndarrays in Taichi 1.7 on this CPU. ``hdtm`` = ½Δt/m and
     ``hdti`` = (½Δt/0.4)/(R² m) are precomputed exactly as LAMMPS forms ``dtfm`` and
-    ``dtirotate``. With ``euler`` (semi-implicit Euler) the first kick is a full Δt and the
-    second is skipped.
+    ``dtirotate``. ``method`` selects the integrator (see :func:`kick_drift`).
     """
     n = radius.shape[0]
     dt = params[P_DT]
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
     vmax2 = params[P_VMAX] * params[P_VMAX]
-    kick1 = 2.0 if ti.static(euler) else 1.0
     ti.loop_config(serialize=True)
     for s in range(nsteps):
         step = step0 + s + 1
         # 1. first half kick and drift; track the largest displacement since the build
         rebuild = 0
         for i in range(n):
-            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, kick1, friction) > trig:
+            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
                 rebuild = 1
         # 2. neighbour list
         overflow = 0
@@ -257,7 +266,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
         for i in range(n):
             external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
                               use_drag, use_drive, use_plate)
-            sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, euler)
+            sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
             if not (sp2 <= vmax2):  # also true for NaN
                 if stats[ST_ERROR] == ERR_NONE:
                     stats[ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE

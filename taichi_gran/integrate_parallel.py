@@ -42,18 +42,17 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                   params: nd, stats: nd, cap: ti.i32, step: ti.i64, setup: ti.i32, dt64: ti.f64,
                   F0: ti.f64, omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32,
                   friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
-                  use_plate: ti.template(), euler: ti.template()):
+                  use_plate: ti.template(), method: ti.template()):
     """One step ending at ``step`` (or, with ``setup`` = 1, LAMMPS's setup force evaluation at ``step``)."""
     n = radius.shape[0]
     lx, ly, dt = params[P_LX], params[P_LY], params[P_DT]
-    kick1 = 2.0 if ti.static(euler) else 1.0
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
     # 1. first kick and drift (not in setup); flag a rebuild
     for i in range(n):
         if stats[ST_ERROR] == ERR_NONE:
             if setup:
                 stats[ST_FLAG] = 1
-            elif kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, kick1, friction) > trig:
+            elif kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
                 stats[ST_FLAG] = 1  # every writer stores the same value
     # 2. rebuild: wrap, bin (counts), prefix sum, fill cells, full list sorted by partner
     ncell = ncx * ncy
@@ -176,7 +175,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1 - setup,
                               use_drag, use_drive, use_plate)
             if not setup:
-                sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, euler)
+                sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
                 if not (sp2 <= vmax2):
                     _fail(stats, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)
     for _ in range(1):

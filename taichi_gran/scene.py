@@ -86,8 +86,9 @@ DRIVE = {
 }
 INTEGRATION = {
     "dt": Key(FLOAT, 0.001, _pos, "> 0"),
-    "integrator": Key(str, "velocity_verlet", lambda s: s in ("velocity_verlet", "euler"),
-                      "'velocity_verlet' (LAMMPS nve/sphere order) or 'euler' (semi-implicit Euler)"),
+    "integrator": Key(str, "velocity_verlet", lambda s: s in ("velocity_verlet", "euler", "explicit_euler"),
+                      "'velocity_verlet' (LAMMPS nve/sphere order), 'euler' (semi-implicit Euler) or "
+                      "'explicit_euler' (forward Euler, for stability comparisons)"),
     "precision": Key(str, "float64", lambda s: s in ("float64", "float32"), "'float64' or 'float32'"),
     "skin": Key(FLOAT, 0.3, _pos, "> 0 (Verlet skin, in units of d)"),
     "neighbor_capacity": Key(int, None, _pos, "a positive integer, or null for a geometric bound", nullable=True),

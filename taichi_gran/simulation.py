@@ -252,7 +252,7 @@ class Simulation:
             use_drive=int((self._F0 != 0 or self._Fc != 0) and bool(np.any(self._driven))),
             use_plate=int(bool(np.any(self._plate_on))),
         )
-        self._euler = int(integ["integrator"] == "euler")
+        self._method = K.INTEGRATORS[integ["integrator"]]
         structure = sc["engine"]["structure"]
         self.structure = structure if structure != "auto" else ("serial" if sc["engine"]["arch"] == "cpu"
                                                                  else "parallel")
@@ -329,7 +329,7 @@ class Simulation:
                         a["plate_hist"], *self._list_args(a, meff=False), a["params"], a["stats"],
                         self.state.capacity, step,
                         setup, self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy, f["friction"],
-                        f["use_drag"], f["use_drive"], f["use_plate"], self._euler)
+                        f["use_drag"], f["use_drive"], f["use_plate"], self._method)
 
     def setup(self) -> None:
         """Build the neighbour list and compute forces at (x, v) without a history increment."""
@@ -378,7 +378,7 @@ class Simulation:
                           a["plate_hist"], *self._list_args(a), tr_ids, buf.reshape(-1), a["params"], a["stats"],
                           st.capacity, st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc,
                           self._ncx, self._ncy, f["friction"], f["use_drag"], f["use_drive"], f["use_plate"],
-                          use_tr, self._euler)
+                          use_tr, self._method)
             self._from_device(a)
             self.wall_time += time.perf_counter() - t0
             if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:

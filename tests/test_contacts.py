@@ -189,3 +189,21 @@ def test_contact_history_antisymmetric_and_cleared_on_separation():
     assert len(a.state.contact_pairs()[0]) == 0
     st = a.state
     assert np.all(st.nb_hist[:, : st.nb_count.max()] == 0.0)
+
+
+@pytest.mark.parametrize("integrator", ["velocity_verlet", "euler", "explicit_euler"])
+def test_undamped_collision_energy_by_integrator(integrator):
+    """γ_n = 0 head-on small–small collision at Δt = 1e-3 (ω₀Δt = 0.062): the symplectic schemes give
+    e = 1 to O((ω₀Δt)²) (measured 3e-4; we allow 1e-3); forward Euler multiplies the amplitude by
+    √(1 + ω₀²Δt²) per step, i.e. e ≈ exp(π ω₀ Δt / 2) = 1.102 over the contact (within 0.5 %)."""
+    scene = make_scene(box=(12.0, 12.0), integration={"integrator": integrator, "skin": 0.1},
+                       contact={"kn": KN, "gamma_n": 0.0})
+    sim = make_sim([[5.45, 6.0], [6.55, 6.0]], [[0.5, 0.0], [-0.5, 0.0]], [0, 0], scene)
+    sim.advance(600)
+    v = sim.state.velocities()
+    e = (v[1, 0] - v[0, 0]) / 1.0
+    w0 = math.sqrt(KN / (m_sphere(0.5) / 2))
+    if integrator == "explicit_euler":
+        assert e == pytest.approx(math.exp(math.pi * w0 * 1e-3 / 2), rel=0.005)
+    else:
+        assert e == pytest.approx(1.0, abs=1e-3)
