@@ -25,7 +25,7 @@ PAPER = dict(kn=1000.0, gamma_n=0.5, gamma_t=0.0, mu=1.0, F0=50.0, gamma_v=50.0,
 # ----------------------------------------------------------------------------- scenes
 def paper_scene_dict(n=2500, phi=0.82, mu=1.0, drag=50.0, F0=50.0, dt=0.001, precision="float64",
                      integrator="velocity_verlet", threads=1, data=None, seed=1, plate=False, skin=0.3,
-                     gamma_n=0.5, allow_unstable=False, omega=2 * math.pi):
+                     gamma_n=0.5, allow_unstable=False, omega=2 * math.pi, structure=None):
     """The paper's viscous system as a scene mapping (a LAMMPS data file as initial state if ``data``).
 
     ``drag`` and ``plate`` may be one value for both species or a pair (small, large).
@@ -48,6 +48,8 @@ def paper_scene_dict(n=2500, phi=0.82, mu=1.0, drag=50.0, F0=50.0, dt=0.001, pre
     }
     if ps or pl:
         d["plate"] = {}
+    if structure is not None:  # engine.structure (serial/parallel), where this version of the engine has it
+        d["engine"]["structure"] = structure
     if data is not None:
         d["initial"] = {"source": "lammps", "path": str(data), "velocity": "keep"}
     return d
@@ -78,6 +80,19 @@ def state_bytes(state):
     import numpy as np
 
     return int(sum(v.nbytes for v in vars(state).values() if isinstance(v, np.ndarray)))
+
+
+def cpu_seconds():
+    """User + system CPU seconds of this process so far (all threads)."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
+def engine_has(key):
+    """Whether this version of the engine's scene schema has ``engine.<key>``."""
+    from taichi_gran import scene
+
+    return key in getattr(scene, "ENGINE", {})
 
 
 def peak_rss_mib():
@@ -183,6 +198,8 @@ def parse_lammps_log(logfile):
         if mm:
             br[name] = float(mm[-1])
     out["breakdown_pct"] = br
+    m = re.findall(r"([0-9.]+)% CPU use with", text)
+    out["cpu_pct"] = float(m[-1]) if m else None
     return out
 
 

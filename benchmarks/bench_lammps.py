@@ -87,6 +87,7 @@ def worker_taichi(a):
             sys.stdin.readline()
         r0, w0 = sim.rebuilds, sim.wall_time
         err = None
+        c0 = C.cpu_seconds()
         t0 = time.perf_counter()
         done = 0
         try:
@@ -98,8 +99,13 @@ def worker_taichi(a):
             err = str(e)
             done = sim.state.step - 1
         dt = time.perf_counter() - t0
+        cpu = C.cpu_seconds() - c0
+        contacts = None
+        if a.get("count_contacts") and err is None:
+            contacts = len(sim.state.contact_pairs()[0]) / sim.state.n
         results.append(dict(time=dt, kernel_time=sim.wall_time - w0, steps=done, rebuilds=sim.rebuilds - r0,
-                            steps_per_s=done / dt if dt > 0 else float("nan"), error=err))
+                            steps_per_s=done / dt if dt > 0 else float("nan"), error=err,
+                            cpu_pct=100.0 * cpu / dt if dt > 0 else None, contacts_per_particle=contacts))
         n = sim.state.n
         cap = sim.state.capacity
         sbytes = C.state_bytes(sim.state)
@@ -138,11 +144,13 @@ def run_lammps_pair(data, steps, work, tag):
         res.append(r)
     slow = max(r["loop_time"] for r in res)
     return dict(steps_per_s=2 * steps / slow, each=[steps / r["loop_time"] for r in res],
+                cpu_pct=sum(r["cpu_pct"] or 0 for r in res),
                 rebuilds=res[0]["rebuilds"], peak_rss_mib=max(r["peak_rss_mib"] for r in res))
 
 
-def run_taichi(data, steps, threads=1, chunk=None, repeats=1, scene=None):
-    args = dict(kind="taichi", data=str(data), steps=steps, threads=threads, repeats=repeats, scene=scene or {})
+def run_taichi(data, steps, threads=1, chunk=None, repeats=1, scene=None, count_contacts=False):
+    args = dict(kind="taichi", data=str(data), steps=steps, threads=threads, repeats=repeats, scene=scene or {},
+                count_contacts=count_contacts)
     if chunk is not None:
         args["chunk"] = chunk
     return C.run_worker(SCRIPT, args)
@@ -169,6 +177,7 @@ def run_taichi_pair(data, steps):
         res.append(json.loads(out.strip().splitlines()[-1]))
     times = [r["results"][0]["time"] for r in res]
     return dict(steps_per_s=2 * steps / max(times), each=[steps / t for t in times],
+                cpu_pct=sum(r["results"][0]["cpu_pct"] for r in res),
                 rebuilds=res[0]["results"][0]["rebuilds"], peak_rss_mib=max(r["peak_rss_mib"] for r in res),
                 bytes_per_particle=res[0]["bytes_per_particle"])
 
@@ -195,6 +204,9 @@ def main_bench(args):
             ("taichi_gran, 1 thread, one advance() launch", "tg1L", lambda: run_taichi(data, args.steps, 1, chunk=0)),
             ("taichi_gran, engine.threads 2", "tg2", lambda: run_taichi(data, args.steps, 2)),
         ]
+        if C.engine_has("structure"):  # the one-launch-per-step parallel structure, on 2 threads
+            configs.append(("taichi_gran, engine.structure parallel, threads 2", "tg2P",
+                            lambda: run_taichi(data, args.steps, 2, scene={"structure": "parallel"})))
         if have_lmp:
             configs += [
                 ("LAMMPS serial", "lmp_serial", lambda: run_lammps("serial", data, args.steps, work, "s")),
@@ -212,6 +224,7 @@ def main_bench(args):
                 if key.startswith("tg"):
                     rr = r["results"][0]
                     r = dict(steps_per_s=rr["steps_per_s"], rebuilds=rr["rebuilds"], peak_rss_mib=r["peak_rss_mib"],
+                             cpu_pct=rr["cpu_pct"],
                              bytes_per_particle=r["bytes_per_particle"], kernel_time=rr["kernel_time"],
                              time=rr["time"], capacity=r["capacity"], error=rr["error"])
                 raw[key].append(r)
@@ -228,6 +241,7 @@ def main_bench(args):
             s = med[key]
             reb = C.median([r.get("rebuilds") for r in v])
             rss = C.median([r.get("peak_rss_mib") for r in v])
+            cpu = C.median([r.get("cpu_pct") for r in v])
             if key.startswith("tg") or key == "sweep_tg":
                 mpp = f"{v[0]['bytes_per_particle']:.0f} B (State arrays)"
             elif v[0].get("mem_per_rank_mb") is not None:
@@ -235,15 +249,15 @@ def main_bench(args):
             else:
                 mpp = "-"
             row = [label, f"{s:,.0f}", f"{s * N / 1e6:.2f}", f"{s / lmp_serial:.2f}", f"{s / lmp_best2:.2f}",
-                   f"{reb:.0f}", f"{rss:.0f}", mpp, f"{C.spread([r['steps_per_s'] for r in v]):.0f}%"]
+                   f"{reb:.0f}", f"{rss:.0f}", mpp, f"{cpu:.0f}%", f"{C.spread([r['steps_per_s'] for r in v]):.0f}%"]
             rows.append(row)
             csv_rows.append(dict(config=label, key=key, steps_per_s=s, M_atom_steps_per_s=s * N / 1e6,
                                  ratio_lammps_serial=s / lmp_serial, ratio_lammps_best_2core=s / lmp_best2,
-                                 rebuilds=reb, peak_rss_mib=rss, memory_per_particle=mpp,
+                                 rebuilds=reb, peak_rss_mib=rss, memory_per_particle=mpp, cpu_pct=cpu,
                                  spread_pct=C.spread([r["steps_per_s"] for r in v]),
                                  all_steps_per_s=" ".join(f"{r['steps_per_s']:.1f}" for r in v)))
         hdr = ["configuration", "steps/s (or system-steps/s)", "M atom-steps/s", "÷ LAMMPS serial",
-               "÷ LAMMPS best 2-core", "rebuilds", "peak RSS MiB", "memory / particle", "spread"]
+               "÷ LAMMPS best 2-core", "rebuilds", "peak RSS MiB", "memory / particle", "CPU use", "spread"]
         t_main = C.fmt_table(rows, hdr)
         print("\n" + t_main + "\n", flush=True)
         _write_csv(out_dir / "bench_lammps.csv", csv_rows)
@@ -325,21 +339,23 @@ def main_bench(args):
         mod_rows, mod_csv = [], []
         base = None
         for label, over in models:
-            tg = run_taichi(data, args.model_steps, 1, repeats=args.repeats, scene=over)
+            tg = run_taichi(data, args.model_steps, 1, repeats=args.repeats, scene=over, count_contacts=True)
             rs = tg["results"]
             sps = C.median([r["steps_per_s"] for r in rs])
             reb = C.median([r["rebuilds"] for r in rs])
             errs = [r["error"] for r in rs if r["error"]]
+            zc = C.median([r["contacts_per_particle"] for r in rs])
             base = sps if base is None else base
             mod_csv.append(dict(model=label, overrides=json.dumps(over), steps=args.model_steps, steps_per_s=sps,
-                                relative_to_paper=sps / base, rebuilds=reb,
+                                relative_to_paper=sps / base, rebuilds=reb, contacts_per_particle_at_end=zc,
                                 us_per_step=1e6 / sps, error=errs[0] if errs else ""))
-            mod_rows.append([label, f"{sps:,.0f}", f"{1e6 / sps:.0f}", f"{sps / base:.2f}", f"{reb:.0f}",
+            mod_rows.append([label, f"{sps:,.0f}", f"{1e6 / sps:.0f}", f"{sps / base:.2f}", f"{reb:.0f}", f"{zc:.2f}",
                              ("blew up: " + errs[0][:60]) if errs else ""])
             print(f"  {label:50s} {sps:8.0f} steps/s  rebuilds {reb:.0f}" + (f"  ERROR {errs[0]}" if errs else ""),
                   flush=True)
         t_mod = C.fmt_table(mod_rows, ["model (N = 2500, φ = 0.82, same start)", "steps/s", "µs/step",
-                                       "÷ paper model", f"rebuilds / {args.model_steps} steps", "note"])
+                                       "÷ paper model", f"rebuilds / {args.model_steps} steps",
+                                       "contacts / particle (end)", "note"])
         print("\n" + t_mod + "\n", flush=True)
         _write_csv(out_dir / "bench_model.csv", mod_csv)
         results["model"] = mod_csv

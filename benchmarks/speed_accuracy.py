@@ -12,7 +12,7 @@ Three tests, each against a converged reference (float64 velocity-Verlet at a sm
       its own uncertainty is estimated from the Δt = 2e-5 run.
 (iii) the paper's order parameter OP = Δ_s²(1), the stroboscopic one-cycle MSD of the x
       coordinate (taichi_gran.analysis.OrderParameter), same N = 200 system, ``--op-cycles``
-      (default 40) cycles, the first 10 skipped. Reference Δt = 1e-4. The trajectories are
+      (default 100) cycles, the first 20 skipped. Reference Δt = 5e-5. The trajectories are
       chaotic, so below some Δt the difference is only statistical: the figure shows the
       reference's ±2 s.e.m. band.
 
@@ -378,15 +378,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--pos-cycles", type=int, default=2)
-    ap.add_argument("--op-cycles", type=int, default=40)
-    ap.add_argument("--op-transient", type=int, default=10)
+    ap.add_argument("--op-cycles", type=int, default=100)
+    ap.add_argument("--op-transient", type=int, default=20)
     ap.add_argument("--ref-dt-collision", type=float, default=1e-6)
     ap.add_argument("--ref-dt-pos", type=float, default=1e-5)
-    ap.add_argument("--ref-dt-op", type=float, default=1e-4)
+    ap.add_argument("--ref-dt-op", type=float, default=5e-5)
     args = ap.parse_args(argv)
     ks_coll = [100000, 50000, 20000, 10000, 5000, 2000, 1000, 500, 200, 100, 75, 60, 50, 40, 35, 32, 30, 25]
     ks_pos = [10000, 5000, 2000, 1000, 500, 250, 200, 100, 75, 60, 50, 48, 45, 40, 30]
-    ks_op = [5000, 2000, 1000, 500, 200, 100, 75, 60, 50, 48, 45, 40]
+    ks_op = [10000, 5000, 2000, 1000, 500, 250, 200, 100, 75, 60, 50, 48, 45, 40]
     if args.quick:
         args.op_cycles, args.op_transient = 16, 4
         args.ref_dt_pos, args.ref_dt_op = 2e-5, 2e-4

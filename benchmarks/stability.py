@@ -1,20 +1,20 @@
 """Critical Δt of each integrator, measured by bisection, against the analytic limits.
 
 Cases (all with ``integration.allow_unstable_dt: true``; a run is *unstable* if it stops with
-SimulationError or its largest energy (kinetic + normal spring, ~50 samples) grows to more than
-100× that of the same run at 0.25 × the analytic Δt):
+SimulationError or its largest kinetic energy (translation + rotation, ~50 samples) grows to more
+than 100× that of the same run at 0.25 × the analytic Δt):
 
 (a) undamped contact (γ_n = 0, no drag, no drive). Two free disks cannot stay in contact (they
-    bounce apart within one contact time, too few steps to see an instability), so the contact
-    is kept persistent in a periodic ring of 4 small disks, each touching its two neighbours
-    (overlap 0.05 d, alternating displacement ±0.001 d; the contacts never open while stable).
-    Analytic: velocity-Verlet (and semi-implicit Euler, the same map) on a harmonic mode is
+    bounce apart within one contact time, too few steps to see an instability), so the contacts
+    are kept persistent: (a1) a periodic ring of 4 small disks, each touching its two neighbours
+    (overlap 0.05 d, alternating displacement ±0.001 d), μ = 0; (a2) a compressed periodic
+    triangular crystal of 16 small disks (6 contacts each), μ = 0 and μ = 1 (spins excited).
+    Analytic: velocity-Verlet (and semi-implicit Euler, the same recurrence) on a harmonic mode is
     stable for Δt < 2/ω_max. For two disks ω₀ = sqrt(k_n/m_eff) gives 2/ω₀ = 0.0324 (what
     ``stability_limits`` reports); in the ring each disk has two springs, ω_max = 2 sqrt(k_n/m)
-    = √2 ω₀, so Δt_c = sqrt(m/k_n) = 0.0229. Rows for μ = 0 and μ = 1 (tangential spring and
-    rotation excited too). The analytic value is computed generally as 2/sqrt(λ_max(M⁻¹K)) from
-    the contact network's stiffness matrix K (normal Hookean Hessian + tangential spring acting
-    on v_t and R ω, I = 0.4 m R²).
+    = √2 ω₀, so Δt_c = sqrt(m/k_n) = 0.0229. In general 2/sqrt(λ_max(M⁻¹K)) from the contact
+    network's stiffness matrix K (normal Hookean Hessian + tangential spring acting on v_t and
+    R ω, I = 0.4 m R²).
 (b) drag alone: one disk moving at 0.05 with Stokes drag γ_v = 50, no contacts, no drive.
     Analytic with the half-step velocity (LAMMPS nve/sphere + viscous): v ← (1 − Δt γ_v/m) v per
     step, stable for Δt γ_v/m < 2, i.e. Δt < 2m/γ_v = 0.0209 (small) and 0.0575 (large).
@@ -46,11 +46,12 @@ DATA200 = C.REPO / "tests" / "data" / "lammps" / "initial_n200.data"
 KN = 1000.0
 KT = 2.0 / 7.0 * KN
 INERTIA = 0.4
-#: energy growth (vs a run at 0.25 x the analytic limit) that counts as unstable. A real instability grows
-#: exponentially, so 100 vs 10 moves the result little, but 100 ignores the O(1) factors by which the energy
-#: computed from the *reported* velocity differs near the limit (full-step for velocity-Verlet, half-step for
-#: semi-implicit Euler).
+#: kinetic-energy growth (vs a run at 0.25 x the analytic limit) that counts as unstable. A real instability
+#: grows exponentially, so 100 vs 10 moves the result little, but 100 ignores the O(1) factors by which the
+#: energy computed from the *reported* velocity differs near the limit (full-step for velocity-Verlet,
+#: half-step for semi-implicit Euler).
 GROWTH = 100.0
+RELAX_STEPS = int(__import__("os").environ.get("RELAX_STEPS", "30000"))
 
 
 def sphere_mass(r):
@@ -103,7 +104,14 @@ def network_limit(x, radius, box, friction, kn=KN, kt=KT):
 
 
 # ----------------------------------------------------------------------------- one trial
-def make_ring(path, overlap=0.05, u0=0.001, friction=False):
+def make_ring(path, overlap=0.05, u0=0.001):
+    """4 small disks in a periodic row, each compressed against both neighbours, alternating ±u0.
+
+    Only for μ = 0: the compressed row has negative transverse stiffness (−k_n δ/r), so any transverse
+    motion buckles it; with friction, a spin breaks the symmetry through round-off and rolling motion
+    (which does not load the tangential spring) releases the stored compression (seen: |v| 0.02 → 1.7
+    at any Δt). The triangular crystal (:func:`make_crystal`) is the frictional test instead.
+    """
     import numpy as np
 
     from taichi_gran.lammps_io import write_data
@@ -113,15 +121,30 @@ def make_ring(path, overlap=0.05, u0=0.001, friction=False):
     x = np.array([[(k + 0.5) * a + (u0 if k % 2 == 0 else -u0), 2.0] for k in range(n)])
     v = np.zeros((n, 2))
     w = np.zeros(n)
-    if friction:
-        # excite the tangential spring through a uniform spin (ω² = 10 k_t/m for this mode). A transverse (y)
-        # kick would instead trigger buckling: the compressed ring has negative transverse stiffness −k_n δ/r,
-        # and rolling motion does not load the tangential spring, so it converts the stored compression
-        # energy into motion at any Δt (seen: |v| 0.02 → 1.7).
-        w[:] = 0.5
     write_data(path, x, np.full(n, 0.5), (0.0, 0.0), (n * a, 4.0), types=np.ones(n, int), v=v, omega=w,
                n_types=2, title="4-disk ring (stability.py)")
     return x, np.full(n, 0.5), (n * a, 4.0)
+
+
+def make_crystal(path, nx=4, ny=4, overlap=0.01, friction=False, seed=3):
+    """A periodic triangular crystal of small disks, compressed (6 contacts each, stable under compression),
+    with small random displacements, velocities (and spins if ``friction``) to seed every mode."""
+    import numpy as np
+
+    from taichi_gran.lammps_io import write_data
+
+    rng = np.random.default_rng(seed)
+    a = 1.0 - overlap
+    h = a * math.sqrt(3.0) / 2.0
+    x = np.array([[(i + 0.5 + 0.5 * (j % 2)) * a, (j + 0.5) * h] for j in range(ny) for i in range(nx)])
+    x += rng.uniform(-1e-4, 1e-4, x.shape)
+    n = len(x)
+    v = rng.normal(0.0, 1e-3, (n, 2))
+    w = rng.normal(0.0, 1e-2, n) if friction else np.zeros(n)
+    box = (nx * a, ny * h)
+    write_data(path, x, np.full(n, 0.5), (0.0, 0.0), box, types=np.ones(n, int), v=v, omega=w, n_types=2,
+               title="triangular crystal (stability.py)")
+    return x, np.full(n, 0.5), box
 
 
 def make_single(path, species):
@@ -132,25 +155,21 @@ def make_single(path, species):
                v=[[0.05, 0.0]], omega=[0.0], n_types=2, title="single disk with drag (stability.py)")
 
 
-def energy(sim, kn=KN):
-    """Kinetic (translation + rotation) + normal spring energy Σ ½ k_n δ² of the current state."""
-    import numpy as np
+def kinetic_energy(sim):
+    """Kinetic energy, translation + rotation (I = 0.4 m R²), of the current state.
 
+    Kinetic only: the static compression energy of the ring/crystal would hide an instability that the
+    Coulomb cap saturates (seen in the frictional crystal: |ω| grows 0.01 → 1.4 at Δt = 1.02 × the limit,
+    then sliding bounds it while the total energy hardly changes).
+    """
     st = sim.state
-    x, v, w, r = st.unwrapped_positions(), st.velocities(), st.angular_velocities(), st.radii()
+    v, w, r = st.velocities(), st.angular_velocities(), st.radii()
     m = sphere_mass(r)
-    ke = 0.5 * float((m * (v ** 2).sum(1)).sum() + (INERTIA * m * r * r * w * w).sum())
-    L = np.asarray(st.box)
-    d = x[:, None, :] - x[None, :, :]
-    d -= L * np.round(d / L)
-    dist = np.sqrt((d ** 2).sum(-1))
-    ov = np.clip(r[:, None] + r[None, :] - dist, 0.0, None)
-    np.fill_diagonal(ov, 0.0)
-    return ke + 0.25 * kn * float((ov ** 2).sum())  # each pair counted twice
+    return 0.5 * float((m * (v ** 2).sum(1)).sum() + (INERTIA * m * r * r * w * w).sum())
 
 
 def trial(case, dt, integrator, data, nsteps):
-    """Largest energy over the run (initial state included, ~50 samples), or inf on SimulationError."""
+    """Largest kinetic energy over the run (initial state included, ~50 samples), or inf on SimulationError."""
     from taichi_gran import Scene, Simulation, SimulationError
 
     k = max(1, round(1.0 / dt)) if case["drive"] else 1000
@@ -162,14 +181,14 @@ def trial(case, dt, integrator, data, nsteps):
         d["initial"]["velocity"] = "zero"
     sim = Simulation(Scene.from_dict(d))
     chunk = max(1, nsteps // 50)
-    emax = energy(sim)
+    emax = kinetic_energy(sim)
     try:
         done = 0
         while done < nsteps:
             c = min(chunk, nsteps - done)
             sim.advance(c)
             done += c
-            emax = max(emax, energy(sim))
+            emax = max(emax, kinetic_energy(sim))
             if not math.isfinite(emax):
                 return math.inf
     except SimulationError:
@@ -178,7 +197,7 @@ def trial(case, dt, integrator, data, nsteps):
 
 
 def bisect(case, integrator, data, analytic, rel_tol):
-    """Largest stable Δt: stable = no SimulationError and max energy ≤ GROWTH × that of a run at 0.25 × analytic."""
+    """Largest stable Δt: no SimulationError and max kinetic energy ≤ GROWTH × that of a run at 0.25 × analytic."""
     lo, hi = 0.25 * analytic, 2.5 * analytic
     n_at = lambda dt: case.get("nsteps") or int(math.ceil(case["t_run"] / dt))  # noqa: E731
     eref = trial(case, lo, integrator, data, n_at(lo))
@@ -246,7 +265,7 @@ def make_jammed(path, tmp, phi=0.86):
     write_data(comp, d.x * s, d.radius, (0.0, 0.0), tuple(d.box_length * s), types=d.types, n_types=2,
                v=np.zeros_like(d.v), omega=np.zeros_like(d.omega))
     sim = Simulation(Scene.from_dict(C.paper_scene_dict(data=str(comp), mu=0.0, F0=0.0, drag=50.0)))
-    sim.advance(5000)
+    sim.advance(RELAX_STEPS)
     C.write_state_as_lammps(sim, path, f"N=200 packing compressed to phi={phi}, relaxed (stability.py)")
     dd = read_data(path)
     return dd.x, dd.radius, tuple(dd.box_length)
@@ -270,13 +289,20 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix="stability_") as tmp:
         tmp = Path(tmp)
         cases = []
+        p = tmp / "ring.data"
+        x, r, box = make_ring(p)
+        an = network_limit(x, r, box, friction=False)
+        cases.append(dict(name="(a1) 4-disk ring, γ_n = 0, μ = 0", data=p, mu=0.0, gamma_n=0.0, drag=0.0,
+                          drive=False, analytic=an, nsteps=nsteps_ab,
+                          formula=f"2/ω_max = sqrt(m/k_n) (two free disks: 2/ω₀ = {two_disk:.5f})"))
         for fr in (False, True):
-            p = tmp / f"ring_{int(fr)}.data"
-            x, r, box = make_ring(p, friction=fr)
+            p = tmp / f"crystal_{int(fr)}.data"
+            x, r, box = make_crystal(p, friction=fr)
             an = network_limit(x, r, box, friction=fr)
-            cases.append(dict(name=f"(a) 4-disk ring, γ_n = 0, μ = {int(fr)}", data=p, mu=float(fr), gamma_n=0.0,
-                              drag=0.0, drive=False, analytic=an, nsteps=nsteps_ab,
-                              formula=f"2/ω_max of the ring = sqrt(m/k_n) (two free disks: 2/ω₀ = {two_disk:.5f})"))
+            cases.append(dict(name=f"(a2) 16-disk triangular crystal, γ_n = 0, μ = {int(fr)}", data=p, mu=float(fr),
+                              gamma_n=0.0, drag=0.0, drive=False, analytic=an, nsteps=nsteps_ab,
+                              formula="2/ω_max of the crystal's contact network"
+                                      + (" (normal + tangential + rotation)" if fr else " (normal)")))
         for sp, m in (("small", m_s), ("large", m_l)):
             p = tmp / f"single_{sp}.data"
             make_single(p, sp)

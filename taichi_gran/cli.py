@@ -128,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--cycles", type=int)
     sw.add_argument("--scheduler", help="address of a dask.distributed scheduler (default: a local cluster)")
     sw.add_argument("--workers", type=int, default=2, help="local cluster workers (one process each)")
+    sw.add_argument("--overwrite", action="store_true", help="rerun points whose run file is already complete")
     sw.set_defaults(func=_sweep)
     return p
 
