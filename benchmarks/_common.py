@@ -89,10 +89,28 @@ def cpu_seconds():
 
 
 def engine_has(key):
-    """Whether this version of the engine's scene schema has ``engine.<key>``."""
-    from taichi_gran import scene
+    """Whether this version of the engine's scene schema has ``engine.<key>``.
 
-    return key in getattr(scene, "ENGINE", {})
+    Reads taichi_gran/scene.py on its own (no Taichi import), so that this process stays small: a child
+    forked from it counts the parent's pages in its peak RSS until it execs (LAMMPS rows would show ~100 MiB).
+    """
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_tg_scene_probe", REPO / "taichi_gran" / "scene.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look the module up
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        sys.modules.pop(spec.name, None)
+    return key in getattr(mod, "ENGINE", {})
+
+
+def loadavg():
+    try:
+        return float(Path("/proc/loadavg").read_text().split()[0])
+    except OSError:
+        return float("nan")
 
 
 def peak_rss_mib():
@@ -141,14 +159,22 @@ fix             drag all viscous {gamma_v}
 fix             drive driven addforce 0.0 v_f 0.0
 fix             twod all enforce2d
 thermo          {thermo}
+timer           timeout {timeout} every 100
 run             {nsteps}
 """
 
 
+#: wall-clock cap of one LAMMPS run (s): `-sf omp` with 2 threads on a machine whose other core is busy
+#: slowed to ~60 steps/s (spinning threads waiting at barriers); the run then stops early and its rate is
+#: computed from the steps it did ("Loop time ... for N steps").
+LAMMPS_TIMEOUT_S = 60
+
+
 def write_lammps_input(path, data, nsteps, mu=1.0, F0=50.0, gamma_v=50.0, dt=0.001, skin=0.3, kn=1000.0,
-                       gamma_n=0.5):
+                       gamma_n=0.5, timeout=None):
     Path(path).write_text(LAMMPS_INPUT.format(data=data, skin=skin, dt=dt, kn=kn, gamma_n=gamma_n, mu=mu, F0=F0,
-                                              gamma_v=gamma_v, nsteps=nsteps, thermo=max(nsteps, 1)))
+                                              gamma_v=gamma_v, nsteps=nsteps, thermo=max(nsteps, 1),
+                                              timeout=int(timeout or LAMMPS_TIMEOUT_S)))
 
 
 def lammps_command(mode, infile, logfile):

@@ -124,7 +124,11 @@ def run_lammps(mode, data, steps, work, tag, **model):
     if rc != 0:
         raise RuntimeError(f"LAMMPS {mode} failed (rc {rc}): {p.stderr.read().decode()[-2000:]}")
     r = C.parse_lammps_log(log)
-    r.update(steps_per_s=steps / r["loop_time"], peak_rss_mib=rss, mode=mode)
+    r.update(steps_per_s=r["steps"] / r["loop_time"], peak_rss_mib=rss, mode=mode,
+             timed_out=r["steps"] < steps)
+    if r["steps"] < steps:
+        print(f"    (LAMMPS {mode}: stopped by the {C.LAMMPS_TIMEOUT_S} s timeout after {r['steps']} steps)",
+              flush=True)
     return r
 
 
@@ -142,8 +146,8 @@ def run_lammps_pair(data, steps, work, tag):
         r = C.parse_lammps_log(log)
         r.update(peak_rss_mib=rss)
         res.append(r)
-    slow = max(r["loop_time"] for r in res)
-    return dict(steps_per_s=2 * steps / slow, each=[steps / r["loop_time"] for r in res],
+    slow = max(r["loop_time"] / r["steps"] for r in res)  # seconds per step of the slower one
+    return dict(steps_per_s=2 / slow, each=[r["steps"] / r["loop_time"] for r in res],
                 cpu_pct=sum(r["cpu_pct"] or 0 for r in res),
                 rebuilds=res[0]["rebuilds"], peak_rss_mib=max(r["peak_rss_mib"] for r in res))
 
@@ -218,8 +222,10 @@ def main_bench(args):
         configs += [("sweep: 2 taichi_gran (1 thread) side by side", "sweep_tg", lambda: run_taichi_pair(data,
                                                                                                        args.steps))]
         raw = {key: [] for _, key, _ in configs}
+        load = []
         for rep in range(args.repeats):
             for label, key, fn in configs:
+                load.append(C.loadavg())
                 r = fn()
                 if key.startswith("tg"):
                     rr = r["results"][0]
@@ -230,6 +236,7 @@ def main_bench(args):
                 raw[key].append(r)
                 print(f"  repeat {rep + 1}/{args.repeats}  {label:52s} {r['steps_per_s']:9.0f} steps/s", flush=True)
         results["raw"] = raw
+        results["loadavg_before_each_run"] = load
         N = 2500
         med = {k: C.median([r["steps_per_s"] for r in v]) for k, v in raw.items()}
         lmp_serial = med.get("lmp_serial", float("nan"))
@@ -363,7 +370,10 @@ def main_bench(args):
         results["elapsed_s"] = time.perf_counter() - t_start
 
     md = [f"# bench_lammps.py results ({time.strftime('%Y-%m-%d %H:%M')}, {results['elapsed_s']:.0f} s)", "",
-          f"machine: {json.dumps(notes)}", f"args: {json.dumps(vars(args))}", "",
+          f"machine: {json.dumps(notes)}", f"args: {json.dumps(vars(args))}",
+          f"1-min load average before each run of the main table: min {min(results['loadavg_before_each_run']):.2f}, "
+          f"median {C.median(results['loadavg_before_each_run']):.2f}, max {max(results['loadavg_before_each_run']):.2f} "
+          "(2 cores; includes the benchmark's own processes)", "",
           "## One system and the sweep shape", "", t_main, "", t_targets, ""]
     if have_lmp:
         md += [f"LAMMPS serial timing breakdown (% of loop time): {results['lammps_breakdown_serial']}", ""]

@@ -37,6 +37,8 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
         log_level=ti.WARN,
         offline_cache=True,
         random_seed=0,
+        # IEEE semantics: LAMMPS's operation order is kept (no FMA/reassociation) and NaN tests work
+        fast_math=False,
     )
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)

@@ -35,6 +35,8 @@ def _run(args) -> int:
 def _resume(args) -> int:
     from .simulation import Simulation
 
+    if args.cycles < 0:
+        raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     sim = Simulation.from_checkpoint(args.run)
     sim.run(cycles=args.cycles, out=args.run, append=True, progress=not args.quiet)
     print(f"taichi-gran: resumed {args.run} to step {sim.state.step}", file=sys.stderr)
@@ -82,6 +84,7 @@ def _sweep(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="taichi-gran", description=__doc__.splitlines()[0])
+    p.add_argument("--debug", action="store_true", help="show the Python traceback of an unexpected error")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scene file and write one HDF5 run file")
@@ -100,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     a = sub.add_parser("analyze", help="MSD, activity, S(q), OP and tau of run files (stored in /analysis)")
     a.add_argument("runs", nargs="+")
-    a.add_argument("--transient", type=int, help="cycles skipped before the stationary window")
+    a.add_argument("--transient", type=int,
+                   help="frames skipped before the stationary window (= cycles for stroboscopic runs)")
     a.add_argument("--k-max", type=int, help="largest k of q_y = 2 pi k / L_y")
     a.set_defaults(func=_analyze)
 
@@ -149,6 +153,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("taichi-gran: interrupted; the run file says status 'failed: KeyboardInterrupt'", file=sys.stderr)
         return 130
+    except Exception as e:  # a bug or an unforeseen input: one line, the traceback only on request
+        if args.debug:
+            raise
+        print(f"taichi-gran: unexpected error: {type(e).__name__}: {e} (rerun with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ from .neighbours import build_half_list, min_image
 vec2 = ti.math.vec2
 
 # stats[] slots, written by the kernels
-ST_STEPS, ST_REBUILDS, ST_ERROR, ST_ERR_STEP, ST_ERR_PARTICLE, ST_NEEDED, ST_CONTACTS, ST_FLAG = range(8)
+ST_STEPS, ST_REBUILDS, ST_ERROR, ST_ERR_STEP, ST_ERR_PARTICLE, ST_NEEDED, ST_FLAG = range(7)
 ERR_NONE, ERR_OVERFLOW, ERR_NONFINITE, ERR_OVERLAP, ERR_SPEED = range(5)
 # integrators (compile-time)
 VELOCITY_VERLET, SEMI_IMPLICIT_EULER, EXPLICIT_EULER = range(3)
@@ -54,7 +54,6 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
     lx, ly, dt = params[P_LX], params[P_LY], params[P_DT]
     kn, kt, gn, gt, mu = params[P_KN], params[P_KT], params[P_GN], params[P_GT], params[P_MU]
     max_ovl = params[P_MAXOVL]
-    contacts = 0
     for i in range(n):
         xi = vec2(x[2 * i], x[2 * i + 1])
         vi = vec2(v[2 * i], v[2 * i + 1])
@@ -70,7 +69,6 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
             radsum = ri + rj
             rsq = d.dot(d)
             if rsq < radsum * radsum:
-                contacts += 1
                 hist = vec2(nb_hist[2 * e], nb_hist[2 * e + 1])
                 F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), wi, w[j], ri, rj, nb_meff[e],
                                            hist, kn, kt, gn, gt, mu, dt, update_history, friction)
@@ -96,7 +94,6 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
         f[2 * i + 1] = fi[1]
         if ti.static(friction):
             tq[i] = ti_acc
-    stats[ST_CONTACTS] = contacts
 
 
 @ti.func

@@ -18,7 +18,7 @@ import taichi as ti
 
 from .contacts import pair_force, plate_force
 from .integrate import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, P_DT, P_GN, P_GT, P_KN,
-                        P_KT, P_LX, P_LY, P_MAXOVL, P_MU, P_PG, P_PGT, P_PKT, P_PMU, P_SKIN, P_VMAX, ST_CONTACTS,
+                        P_KT, P_LX, P_LY, P_MAXOVL, P_MU, P_PG, P_PGT, P_PKT, P_PMU, P_SKIN, P_VMAX, 
                         ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_FLAG, ST_NEEDED, ST_REBUILDS, ST_STEPS,
                         drive_force, external_force_on, kick_drift, second_kick, store_tracers)
 from .neighbours import min_image, wrap_particle
@@ -138,7 +138,6 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             ri = radius[i]
             fi = vec2(0.0, 0.0)
             ti_acc = 0.0 * ri
-            cnt = 0
             for k in range(nb_count[i]):
                 e = i * cap + k
                 j = nb_j[e]
@@ -146,7 +145,6 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 radsum = ri + radius[j]
                 rsq = d.dot(d)
                 if rsq < radsum * radsum:
-                    cnt += 1
                     hist = vec2(nb_hist[2 * e], nb_hist[2 * e + 1])
                     meff = mass[i] * mass[j] / (mass[i] + mass[j])
                     F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), w[i], w[j], ri, radius[j],
@@ -166,12 +164,12 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             f[2 * i] = fi[0]
             f[2 * i + 1] = fi[1]
             tq[i] = ti_acc
-            ti.atomic_add(stats[ST_CONTACTS], cnt)
     # 4.–5. external forces and the second kick
     fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
     vmax2 = params[P_VMAX] * params[P_VMAX]
     for i in range(n):
-        if stats[ST_ERROR] == ERR_NONE or stats[ST_ERR_STEP] == step:
+        # finish the failing step too (not after an overflow: its forces were never computed)
+        if stats[ST_ERROR] == ERR_NONE or (stats[ST_ERR_STEP] == step and stats[ST_ERROR] != ERR_OVERFLOW):
             external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1 - setup,
                               use_drag, use_drive, use_plate)
             if not setup:
@@ -179,7 +177,8 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 if not (sp2 <= vmax2):
                     _fail(stats, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)
     for _ in range(1):
-        if (stats[ST_ERROR] == ERR_NONE or stats[ST_ERR_STEP] == step) and not setup:
+        done = stats[ST_ERROR] == ERR_NONE or (stats[ST_ERR_STEP] == step and stats[ST_ERROR] != ERR_OVERFLOW)
+        if done and not setup:
             stats[ST_STEPS] += 1
 
 

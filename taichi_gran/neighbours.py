@@ -23,7 +23,7 @@ vec2 = ti.math.vec2
 
 
 def capacity_bound(radii, skin):
-    """int: a safe half-list capacity K from geometry.
+    """int: an estimate of the half-list capacity K from geometry (the table grows if it is exceeded).
 
     A particle of radius R sees partners (radius ≥ R_min) with centres within
     R + R' + skin. Disks that barely overlap fill that annulus at most at the hexagonal
@@ -57,11 +57,9 @@ def wrap_particle(i, x: ti.template(), image: ti.template(), lx, ly):
         if x[2 * i + a] < 0.0:
             x[2 * i + a] += side
             image[2 * i + a] -= 1
-        if x[2 * i + a] >= side:
+        if x[2 * i + a] >= side:  # also x in (−ulp, 0), which the line above rounds onto L
             x[2 * i + a] -= side
             image[2 * i + a] += 1
-        if x[2 * i + a] >= side:  # x in (-ulp, 0) wrapped onto L itself
-            x[2 * i + a] = 0.0
 
 
 @ti.func

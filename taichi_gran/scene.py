@@ -117,6 +117,8 @@ OUTPUT = {
     "tracers": Key(list, [], lambda t: all(isinstance(i, int) and i >= 0 for i in t),
                    "a list of particle ids (integers >= 0)"),
     "checkpoint": Key(bool, True),
+    "checkpoint_every": Key(int, 100, _pos, "a positive integer (frames between checkpoints; one is also "
+                                            "written at the end)"),
 }
 SECTIONS: dict[str, dict[str, Key]] = {
     "system": SYSTEM, "contact": CONTACT, "drive": DRIVE, "integration": INTEGRATION,
@@ -257,10 +259,11 @@ def _cross_checks(s: dict, errors: list[str]) -> None:
     elif round(steps) % s["output"]["frames_per_cycle"]:
         errors.append(f"output.frames_per_cycle = {s['output']['frames_per_cycle']}: must divide the "
                       f"{round(steps)} steps per cycle")
-    if s["integration"]["precision"] == "float32" and s["engine"]["arch"] == "cpu":
-        pass  # allowed; positions then resolve only ~L * 6e-8
-    if s["plate"] is None and any(sp["plate"] for sp in s["species"]):
-        errors.append("plate: required when a species has plate: true")
+    if s["contact"]["mu"] > 0 and s["contact"]["kt"] <= 0:
+        errors.append(f"contact.kt = {s['contact']['kt']}: must be > 0 when contact.mu > 0 (the Coulomb rescale "
+                      f"divides by kt)")
+    if s["plate"] is not None and s["plate"]["kt"] <= 0:
+        errors.append(f"plate.kt = {s['plate']['kt']}: must be > 0")
 
 
 class Scene:
@@ -271,6 +274,7 @@ class Scene:
     """
 
     def __init__(self, data: dict, source: str = "scene"):
+        self._raw = copy.deepcopy(data) if data is not None else {}
         self.data = resolve(data, source)
         self.source = source
 
@@ -295,6 +299,7 @@ class Scene:
         ip = scene.data["initial"]["path"]
         if ip and not Path(ip).is_absolute():
             scene.data["initial"]["path"] = str((p.parent / ip).resolve())
+            scene._raw["initial"]["path"] = scene.data["initial"]["path"]
         return scene
 
     @classmethod
@@ -307,8 +312,12 @@ class Scene:
         return yaml.safe_dump(self.data, sort_keys=False)
 
     def replace(self, **sections) -> "Scene":
-        """A copy with some keys changed: ``scene.replace(contact={'mu': 1.0})``."""
-        data = copy.deepcopy(self.data)
+        """A copy with some keys changed: ``scene.replace(contact={'mu': 1.0})``.
+
+        The change is applied to the scene as written and resolved again, so derived defaults
+        follow (k_t = 2/7 k_n stays derived when k_n changes, unless k_t was given).
+        """
+        data = copy.deepcopy(self._raw)
         for sec, vals in sections.items():
             if isinstance(vals, dict) and isinstance(data.get(sec), dict):
                 data[sec].update(vals)
@@ -324,7 +333,3 @@ class Scene:
         """int: time steps per driving period T = 2π/ω."""
         return int(round(2 * math.pi / self.data["drive"]["omega"] / self.data["integration"]["dt"]))
 
-    @property
-    def uses_friction(self) -> bool:
-        """bool: μ > 0, so contacts carry tangential history and particles rotate."""
-        return self.data["contact"]["mu"] > 0

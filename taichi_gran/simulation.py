@@ -28,132 +28,21 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import integrate as K
 from . import integrate_parallel as P
 from ._taichi import ensure_init
+from .initial import check_box, initial_state
 from .neighbours import grid_shape
 from .scene import Scene, SceneError
+from .stability import plate_rests, stability_limits
 from .state import INERTIA, State
 from .storage import RunWriter, open_run
 
 
 class SimulationError(RuntimeError):
     """A run stopped on a numerical failure (names the step and particle)."""
-
-
-def stability_limits(scene: Scene) -> dict[str, float]:
-    """Largest stable Δt of each term, from the scene's parameters (velocity-Verlet).
-
-    * contact (undamped spring, normal or tangential mode): Δt < 2/ω₀, ω₀² = k_n/m_eff,
-      tangential ω² = k_t/((2/7) m_eff) for spheres with I = 0.4 m R²;
-    * Stokes drag with the half-step velocity: Δt γ_v/m < 2;
-    * plate: tangential spring ω² = k_t/m, damping Δt γ_t < 2.
-
-    Returns:
-        dict: term name → limit.
-    """
-    sp = scene["species"]
-    masses = [sphere_mass_scalar(s["radius"], s["density"]) for s in sp]
-    c = scene["contact"]
-    meff = min(a * b / (a + b) for a in masses for b in masses)
-    lim = {"contact normal": 2.0 / math.sqrt(c["kn"] / meff)}
-    if c["mu"] > 0 and c["kt"] > 0:
-        lim["contact tangential"] = 2.0 / math.sqrt(c["kt"] / (2.0 / 7.0 * meff))
-    for s, m in zip(sp, masses):
-        if s["drag"] > 0:
-            lim[f"drag on {s['name']}"] = 2.0 * m / s["drag"]
-    pl = scene["plate"]
-    if pl is not None:
-        for s, m in zip(sp, masses):
-            if s["plate"]:
-                if pl["kt"] > 0:
-                    lim[f"plate spring on {s['name']}"] = 2.0 / math.sqrt(pl["kt"] / m)
-                if pl["gamma_t"] > 0:
-                    lim["plate damping"] = 2.0 / pl["gamma_t"]
-    return lim
-
-
-def sphere_mass_scalar(radius: float, density: float) -> float:
-    return density * (4.0 * math.pi / 3.0 * radius * radius * radius)
-
-
-def initial_state(scene: Scene) -> State:
-    """The scene's initial state: a packing at φ, a LAMMPS data file or a run-file frame."""
-    ini, sysc, species = scene["initial"], scene["system"], scene["species"]
-    skin = scene["integration"]["skin"]
-    dtype = np.float64 if scene["integration"]["precision"] == "float64" else np.float32
-    cap = scene["integration"]["neighbor_capacity"]
-    rmax = max(s["radius"] for s in species)
-    cutoff = 2 * rmax + skin
-    if ini["source"] == "packing":
-        from .packing import make_packing
-
-        n = sysc["n"]
-        counts = [int(math.floor(n * s["fraction"] + 0.5)) for s in species]
-        counts[-1] = n - sum(counts[:-1])
-        if min(counts) < 0:
-            raise SceneError(f"species fractions {[s['fraction'] for s in species]} do not fit system.n = {n}")
-        spec = np.repeat(np.arange(len(species)), counts)
-        radius = np.array([species[k]["radius"] for k in spec], dtype=np.float64)
-        density = np.array([species[k]["density"] for k in spec], dtype=np.float64)
-        if sysc["box"] is not None:
-            box = tuple(sysc["box"])
-        else:
-            area = float(np.sum(np.pi * radius ** 2)) / sysc["phi"]
-            lx = math.sqrt(area / sysc["aspect"])
-            box = (lx, area / lx)
-        _check_box(box, cutoff)
-        x = make_packing(radius, box, seed=sysc["seed"], overlap_tol=ini["overlap_tol"])
-        image = np.zeros((n, 2), np.int64)
-        v = np.zeros((n, 2))
-        w = np.zeros(n)
-    elif ini["source"] == "lammps":
-        from .lammps_io import read_data
-
-        d = read_data(ini["path"])
-        spec = d.types - 1
-        if spec.max() >= len(species):
-            raise SceneError(f"initial.path = {ini['path']}: atom type {spec.max() + 1} has no species "
-                             f"(the scene defines {len(species)})")
-        for k, s in enumerate(species):
-            rk = d.radius[spec == k]
-            if len(rk) and not np.allclose(rk, s["radius"], rtol=1e-12, atol=0):
-                raise SceneError(f"species[{k}].radius = {s['radius']}: the LAMMPS file has radius "
-                                 f"{rk[0]} for type {k + 1}")
-        box = tuple(float(h - l) for l, h in zip(d.box_lo, d.box_hi))
-        _check_box(box, cutoff)
-        x = np.asarray(d.x, np.float64) - np.asarray(d.box_lo)[None, :] if np.any(d.box_lo) else d.x
-        image, radius, density = d.image, d.radius, d.density
-        v, w = d.v, d.omega
-    else:
-        with open_run(ini["path"]) as h:
-            part = h["particles/all"]
-            nf = part["position/value"].shape[0]
-            fr = ini["frame"]
-            if not -nf <= fr < nf:
-                raise SceneError(f"initial.frame = {fr}: {ini['path']} has {nf} frames (0..{nf - 1}, or -1)")
-            xu = part["position/value"][fr]
-            v, w = part["velocity/value"][fr], part["angular_velocity/value"][fr]
-            radius, spec = part["radius"][...], part["species"][...]
-            box = tuple(float(b) for b in part["box/edges"][...])
-        _check_box(box, cutoff)
-        if spec.max() >= len(species):
-            raise SceneError(f"initial.path = {ini['path']}: species {spec.max()} has no entry in the scene")
-        density = np.array([species[k]["density"] for k in spec], dtype=np.float64)
-        image = np.floor(xu / np.array(box)).astype(np.int64)
-        x = xu - image * np.array(box)
-        x = np.where(x >= np.array(box), 0.0, x)
-    if ini["velocity"] == "zero":
-        v, w = np.zeros((len(radius), 2)), np.zeros(len(radius))
-    return State.from_id_order(box, x, image, v, w, radius, density, spec, cutoff, dtype=dtype, capacity=cap,
-                               skin=skin)
-
-
-def _check_box(box, cutoff):
-    if min(box) <= 2 * cutoff:
-        raise SceneError(f"system.box = [{box[0]:g}, {box[1]:g}]: each side must exceed 2 x (2 R_max + skin) "
-                         f"= {2 * cutoff:g} (minimum image)")
 
 
 class Simulation:
@@ -177,6 +66,7 @@ class Simulation:
         self._check_dt()
         self.state = state if state is not None else initial_state(scene)
         st = self.state
+        check_box(st.box, 2 * float(np.max(st.radius)) + integ["skin"], scene)
         tracers = scene["output"]["tracers"]
         bad = [t for t in tracers if t >= st.n]
         if bad:
@@ -190,15 +80,9 @@ class Simulation:
     def _check_dt(self):
         integ = self.scene["integration"]
         lim = stability_limits(self.scene)
-        pl = self.scene["plate"]
-        if pl is not None:
-            for sp in self.scene["species"]:
-                m = sphere_mass_scalar(sp["radius"], sp["density"])
-                crit = 2.0 * math.sqrt(pl["kn"] / m)  # γ_n of critical damping for the wall law m γ_n v_n
-                if sp["plate"] and pl["gamma_n"] < crit:
-                    raise SceneError(
-                        f"plate.gamma_n = {pl['gamma_n']:g}: the plate's normal contact must be overdamped for "
-                        f"species {sp['name']} (gamma_n >= 2 sqrt(kn/m) = {crit:.4g}) so that it rests under m g")
+        problems = plate_rests(self.scene)
+        if problems:
+            raise SceneError(problems[0])
         term, limit = min(lim.items(), key=lambda kv: kv[1])
         self.dt_limit = limit
         if integ["dt"] > integ["dt_safety"] * limit and not integ["allow_unstable_dt"]:
@@ -444,7 +328,7 @@ class Simulation:
             if writer is not None and not append:
                 writer.append_frame(st, self.dt)
             end = st.step + steps
-            checkpoint_every = 100
+            checkpoint_every = sc["output"]["checkpoint_every"]
             nframes = 0
             while st.step < end:
                 n = min(spf - st.step % spf, end - st.step)
@@ -483,7 +367,6 @@ class Simulation:
         with open_run(path) as h:
             if "checkpoint" not in h:
                 raise SceneError(f"{path}: has no checkpoint (written with output.checkpoint: false?)")
-            scene = Scene(__import__("yaml").safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]),
-                          source=str(path))
+            scene = Scene(yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]), source=str(path))
             state = State.from_group(h["checkpoint"])
         return cls(scene, state=state)

@@ -44,8 +44,9 @@ class State:
     def __init__(self, box, x, image, v, w, radius, mass, species, tag, dtype=np.float64, capacity=None,
                  skin=0.3):
         n = len(radius)
-        self.box = (float(box[0]), float(box[1]))
         self.dtype = np.dtype(dtype)
+        # the box in the state's precision: kernels and unwrapped output must use the same L
+        self.box = tuple(float(self.dtype.type(b)) for b in box)
         fl = self.dtype
         self.x = np.ascontiguousarray(x, dtype=fl).reshape(n, 2)
         self.image = np.ascontiguousarray(image, dtype=np.int32).reshape(n, 2)
@@ -140,19 +141,22 @@ class State:
         return self._by_id(self.species)
 
     def contact_pairs(self):
-        """Touching pairs and their history, in ids.
+        """Touching pairs and their history, in ids (a diagnostic; plain NumPy).
 
         Returns:
-            (ids (M, 2), xi (M, 2)): each touching pair once (owner first) and its ξ in the
-            owner's sign convention (del = x_owner − x_partner).
+            (ids (M, 2), xi (M, 2)): each touching pair once (lower internal index first; the
+            parallel structure's full list holds both directions, the j < i copy is skipped) and
+            its ξ in that owner's sign convention (del = x_owner − x_partner).
         """
-        lx, ly = self.box
+        box = np.array(self.box)
         pairs, hist = [], []
         for i in range(self.n):
             for k in range(self.nb_count[i]):
                 j = self.nb_j[i, k]
+                if j < i:
+                    continue
                 d = self.x[i].astype(np.float64) - self.x[j]
-                d -= np.array([lx, ly]) * np.round(d / np.array([lx, ly]))
+                d -= box * np.round(d / box)
                 if d @ d < (self.radius[i] + self.radius[j]) ** 2:
                     pairs.append((self.tag[i], self.tag[j]))
                     hist.append(self.nb_hist[i, k].astype(np.float64))
@@ -167,15 +171,9 @@ class State:
         return snap
 
     def restore(self, snap: dict) -> None:
-        """Return to a :meth:`snapshot` (the table may have grown since; it keeps its size)."""
+        """Return to a :meth:`snapshot` (taken with the current table capacity)."""
         for k in DYNAMIC:
-            src = snap[k]
-            dst = getattr(self, k)
-            if src.shape == dst.shape:
-                dst[...] = src
-            else:  # table grown after the snapshot: copy into the larger arrays
-                dst[...] = 0
-                dst[:, : src.shape[1]] = src
+            getattr(self, k)[...] = snap[k]
         self.step = int(snap["step"])
         self.forces_valid = bool(snap["forces_valid"])
 
@@ -192,7 +190,15 @@ class State:
 
     @classmethod
     def from_group(cls, g) -> "State":
-        """Read a state written by :meth:`to_group`, bit for bit."""
+        """Read a state written by :meth:`to_group`, bit for bit.
+
+        Raises:
+            ValueError: the group lacks a dataset or attribute (an incomplete checkpoint).
+        """
+        missing = [k for k in DYNAMIC + STATIC if k not in g] + [a for a in ("box", "dtype", "step", "forces_valid")
+                                                                 if a not in g.attrs]
+        if missing or not g.attrs.get("complete", 0):
+            raise ValueError(f"{g.file.filename}: checkpoint incomplete (missing {', '.join(missing) or 'complete flag'})")
         st = cls.__new__(cls)
         st.box = tuple(float(b) for b in g.attrs["box"])
         st.dtype = np.dtype(str(g.attrs["dtype"]))

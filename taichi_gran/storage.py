@@ -16,6 +16,8 @@ import numpy as np
 from . import __version__
 
 SCHEMA = "taichi_gran-run-1"
+REQUIRED = ("particles/all/position/value", "particles/all/velocity/value", "particles/all/angular_velocity/value",
+            "particles/all/radius", "particles/all/species", "particles/all/box/edges", "parameters/taichi_gran")
 
 
 class RunFileError(ValueError):
@@ -40,9 +42,14 @@ class RunWriter:
         self.path = Path(path)
         self.steps_per_frame = int(steps_per_frame)
         if append:
-            self.h5 = h5py.File(self.path, "a")
-            self.h5.attrs["status"] = "running"
+            try:
+                self.h5 = h5py.File(self.path, "r+")
+            except OSError as e:
+                raise RunFileError(f"{self.path}: cannot open to append ({e})") from None
             self._truncate_after(state.step)
+            if "analysis" in self.h5:  # it describes the frames before the resume
+                del self.h5["analysis"]
+            self.h5.attrs["status"] = "running"
             return
         if self.path.exists() and not overwrite:
             raise RunFileError(f"{self.path}: exists already; choose another --out or pass --overwrite")
@@ -87,7 +94,7 @@ class RunWriter:
             t.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(4096,))
             for name in ("position", "velocity"):
                 t.create_dataset(name, shape=(0, k, 2), maxshape=(None, k, 2), dtype=np.float64,
-                                 chunks=(min(4096, 1 << 20 // max(1, 16 * k)) or 1, k, 2))
+                                 chunks=(max(1, min(4096, (1 << 20) // (16 * k))), k, 2))
         h.flush()
 
     def _truncate_after(self, step: int) -> None:
@@ -127,9 +134,20 @@ class RunWriter:
         self._append(t["velocity"], buf[:, :, 2:].astype(np.float64))
 
     def write_checkpoint(self, state) -> None:
-        """Replace ``/checkpoint`` with the complete state (bit-identical resume)."""
-        g = self.h5.require_group("checkpoint")
+        """Replace ``/checkpoint`` with the complete state (bit-identical resume).
+
+        Written into a new group that is marked complete and only then renamed over the old
+        one, so a writer killed mid-way leaves the previous checkpoint intact.
+        """
+        if "checkpoint_tmp" in self.h5:
+            del self.h5["checkpoint_tmp"]
+        g = self.h5.create_group("checkpoint_tmp")
         state.to_group(g)
+        g.attrs["complete"] = 1
+        self.h5.flush()
+        if "checkpoint" in self.h5:
+            del self.h5["checkpoint"]
+        self.h5.move("checkpoint_tmp", "checkpoint")
         self.h5.flush()
 
     def close(self, status: str = "complete") -> None:
@@ -147,11 +165,12 @@ def open_run(path) -> h5py.File:
         raise RunFileError(f"{p}: no such file")
     try:
         h = h5py.File(p, "r")
-    except OSError:
-        raise RunFileError(f"{p}: not an HDF5 file") from None
-    if "particles/all/position/value" not in h or "parameters/taichi_gran" not in h:
+    except OSError as e:
+        raise RunFileError(f"{p}: cannot open as HDF5 ({e}); not an HDF5 file, or still being written?") from None
+    missing = [k for k in REQUIRED if k not in h]
+    if missing:
         h.close()
-        raise RunFileError(f"{p}: not a taichi_gran run file (no particles/all/position or parameters/taichi_gran)")
+        raise RunFileError(f"{p}: not a taichi_gran run file (missing {', '.join(missing)})")
     return h
 
 

@@ -45,8 +45,10 @@ def test_head_on_collision_restitution_and_contact_time(ra, rb):
     assert e == pytest.approx(e_exact, rel=5e-4)
     # t_c sampled every 50 steps: ±1 sample = 5e-4 absolute
     assert tc == pytest.approx(tc_exact, abs=6e-4)
-    # the wrong convention (γ_n without m_eff) would give e = 0.9526 for small-small
-    assert abs(e - math.exp(-GN / (2 * meff) * math.pi / math.sqrt(KN / meff))) > 1e-2 or ra != 0.5
+    # the test tells the conventions apart: damping γ_n v_n without m_eff would give (0.9526 for small-small)
+    beta_wrong = GN / (2 * meff)
+    e_wrong = math.exp(-beta_wrong * math.pi / math.sqrt(KN / meff - beta_wrong ** 2))
+    assert abs(e_exact - e_wrong) > 10 * 5e-4 * e_exact
 
 
 # ---------------------------------------------------------------- stick / slip, kernel vs oracle
@@ -128,9 +130,9 @@ def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng):
 
 
 def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit():
-    """Two disks pressed together by the drive's steady overlap... here: a constant tangential
-    pull by a relative velocity. A contact with ξ inside the cone keeps F_t = −k_t ξ; pushing ξ
-    beyond μF_n/k_t leaves |F_t| = μ F_n and rescales ξ onto the cone (|ξ| = μF_n/k_t)."""
+    """A resting contact with overlap 0.01 (F_n = 10) and a stored tangential spring ξ: inside the
+    Coulomb cone (|k_t ξ| = ½ μF_n) the force is the spring −k_t ξ; at 3× the cone the force is capped
+    at μ F_n and ξ rescaled onto the cone (|ξ| = μF_n/k_t). Evaluated without a history increment."""
     ri = rj = 0.5
     m = m_sphere(0.5)
     d = np.array([0.99, 0.0])  # overlap 0.01 → F_n = 10

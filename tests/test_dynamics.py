@@ -28,17 +28,20 @@ def lammps_scene(case, **integration):
 @pytest.mark.parametrize("case", ["mu1", "mu1_gt", "mu0"])
 def test_agrees_with_lammps_over_2000_steps(case):
     """N = 200, φ = 0.80, the same data file in both engines (LAMMPS 22 Jul 2025, serial):
-    positions, velocities and spins agree to ≤ 1e-8 (issue 2) at every dump; round-off alone
-    gives ~1e-13, so 1e-8 leaves room for summation order and nothing else."""
+    positions agree to ≤ 1e-11 (issue 2 asks 1e-8), velocities to 1e-10 and spins to 1e-9 at every
+    dump over 2000 steps. Measured: |Δx| ≤ 1.2e-12, |Δv| ≤ 2.3e-11, |Δω| ≤ 5.6e-11 (μ = 0.5, γ_t = 2;
+    ~10× smaller for the others) — round-off from a different summation order, amplified by
+    the dense frictional packing; a wrong operation anywhere in the law shows at ≥ 1e-10 within
+    100 steps."""
     meta, scene = lammps_scene(case)
     ref = np.load(LAMMPS / f"ref_{case}.npz")
     sim = Simulation(scene)
     for k, step in enumerate(ref["step"]):
         if step > 0:
             sim.advance(int(step - sim.state.step))
-        np.testing.assert_allclose(sim.state.unwrapped_positions(), ref["x_unwrapped"][k], rtol=0, atol=1e-8)
-        np.testing.assert_allclose(sim.state.velocities(), ref["v"][k], rtol=0, atol=1e-8)
-        np.testing.assert_allclose(sim.state.angular_velocities(), ref["omega"][k], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(sim.state.unwrapped_positions(), ref["x_unwrapped"][k], rtol=0, atol=1e-11)
+        np.testing.assert_allclose(sim.state.velocities(), ref["v"][k], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(sim.state.angular_velocities(), ref["omega"][k], rtol=0, atol=1e-9)
     # the same neighbour-list decisions as LAMMPS (its count excludes the setup build)
     assert sim.rebuilds == meta["lammps_neighbor_builds"] + 1
 
@@ -139,13 +142,22 @@ def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path):
     scene = scene.replace(drive={"F0": 50.0, "omega": 2 * math.pi / 0.5})  # 10 steps per cycle
     sim = Simulation(scene)
     out = tmp_path / "blow.h5"
-    with pytest.raises(SimulationError, match=r"step \d+: .* particle id \d+"):
+    with pytest.raises(SimulationError, match=r"step \d+: .* particle id \d+") as info:
         sim.run(cycles=1000, out=out)
+    step = int(str(info.value).split()[1].rstrip(":"))
     with h5py.File(out) as h:
-        assert h.attrs["status"].startswith("failed")
-        nf = h["particles/all/position/value"].shape[0]
-        assert nf >= 1
+        assert h.attrs["status"].startswith(f"failed: step {step}:")
+        # every frame before the failing step was written (10 steps per frame, frame 0 at step 0)
+        assert list(h["particles/all/position/step"][...]) == list(range(0, step, 10))
         assert np.all(np.isfinite(h["particles/all/position/value"][...]))
+
+
+def test_nan_is_reported_as_non_finite():
+    """A NaN velocity (e.g. from a bad input file) stops the run at the first step, naming it."""
+    scene = make_scene(species=[{"name": "s", "radius": 0.5, "drag": 1.0}])
+    sim = make_sim([[5.0, 5.0]], [[float("nan"), 0.0]], [0], scene)
+    with pytest.raises(SimulationError, match=r"step 1: non-finite velocity .* particle id 0"):
+        sim.advance(10)
 
 
 def test_unstable_dt_refused_with_clear_message():

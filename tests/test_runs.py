@@ -98,3 +98,70 @@ def test_cli_run_writes_complete_file(tmp_path):
     with h5py.File(tmp_path / "tiny.h5") as h:
         assert h.attrs["status"] == "complete"
         assert h["particles/all/position/value"].shape[0] == 3
+
+
+def test_resume_after_a_crash_truncates_to_the_checkpoint_and_matches(tmp_path, monkeypatch):
+    """A run killed after frame 5 with checkpoints every 2 frames resumes from frame 4: frames and
+    tracer samples after the checkpoint are dropped and recomputed, bit-identical to one straight run."""
+    scene = Scene.from_dict(dict(SMALL, output=dict(SMALL["output"], checkpoint_every=2)))
+    full = tmp_path / "full.h5"
+    Simulation(scene).run(cycles=6, out=full)
+    crashed = tmp_path / "crashed.h5"
+    sim = Simulation(scene)
+    real_advance = sim.advance
+    calls = {"n": 0}
+
+    def dying_advance(n, buf=None):
+        if calls["n"] == 5:
+            raise KeyboardInterrupt  # killed during the 6th cycle
+        calls["n"] += 1
+        real_advance(n, buf)
+
+    monkeypatch.setattr(sim, "advance", dying_advance)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(cycles=6, out=crashed)
+    with h5py.File(crashed) as h:
+        assert h.attrs["status"].startswith("failed")
+        assert h["particles/all/position/step"][-1] == 5000 and h["checkpoint"].attrs["step"] == 4000
+    resumed = Simulation.from_checkpoint(crashed)
+    resumed.run(cycles=2, out=crashed, append=True)
+    for k, v in frames(full).items():
+        assert np.array_equal(v, frames(crashed)[k]), k
+    with h5py.File(full) as a, h5py.File(crashed) as b:
+        for k in ("step", "position", "velocity"):
+            assert np.array_equal(a[f"observables/tracers/{k}"][...], b[f"observables/tracers/{k}"][...]), k
+        assert b.attrs["status"] == "complete"
+
+
+def test_float32_run_tracks_float64(tmp_path):
+    """precision: float32 (its own Taichi initialisation, so in a subprocess): after 100 steps of a
+    dilute driven system positions agree with float64 to 1e-4 (float32 resolves L·6e-8 ≈ 1e-6)."""
+    data = dict(SMALL, name="f32", system={"n": 60, "phi": 0.5, "seed": 2},
+                output={"cycles": 1, "frames_per_cycle": 10}, integration={"precision": "float32"})
+    (tmp_path / "f32.yaml").write_text(yaml.safe_dump(data))
+    p = subprocess.run([sys.executable, "-m", "taichi_gran.cli", "run", str(tmp_path / "f32.yaml"), "--out",
+                        str(tmp_path), "--quiet"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    ref = Simulation(Scene.from_dict(dict(data, integration={"precision": "float64"})))
+    ref.advance(100)
+    x32 = read_frame(tmp_path / "f32.h5", 1)["position"]
+    np.testing.assert_allclose(x32, ref.state.unwrapped_positions(), rtol=0, atol=1e-4)
+    assert np.abs(x32 - ref.state.unwrapped_positions()).max() > 0  # it really ran in float32
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["resume", "{txt}", "--cycles", "1"], "cannot open as HDF5"),
+    (["resume", "{nock}", "--cycles", "1"], "has no checkpoint"),
+    (["analyze", "{txt}"], "taichi-gran: error:"),
+    (["render", "{h5}", "--frames", "99"], "out of range"),
+    (["resume", "{nock}", "--cycles", "-1"], "--cycles = -1"),
+])
+def test_cli_bad_files_give_one_line_errors(tmp_path, argv, message):
+    txt = tmp_path / "not_a_run.txt"
+    txt.write_text("hello")
+    nock = tmp_path / "nock.h5"
+    Simulation(Scene.from_dict(dict(SMALL, output={"cycles": 1, "checkpoint": False}))).run(out=nock)
+    args = [a.format(txt=txt, nock=nock, h5=nock) for a in argv]
+    p = subprocess.run([sys.executable, "-m", "taichi_gran.cli", *args], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2, p.stderr
+    assert message in p.stderr and "Traceback" not in p.stderr

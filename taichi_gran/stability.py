@@ -1,0 +1,54 @@
+"""Stability limits of the integrator for a scene's parameters (used to refuse unsafe Δt)."""
+from __future__ import annotations
+
+import math
+
+from .scene import Scene
+from .state import sphere_mass
+
+
+def stability_limits(scene: Scene) -> dict[str, float]:
+    """Largest stable Δt of each term, from the scene's parameters (velocity-Verlet).
+
+    * contact (undamped spring, normal or tangential mode): Δt < 2/ω₀, ω₀² = k_n/m_eff,
+      tangential ω² = k_t/((2/7) m_eff) for spheres with I = 0.4 m R²;
+    * Stokes drag with the half-step velocity: Δt γ_v/m < 2;
+    * plate: tangential spring ω² = k_t/m, damping Δt γ_t < 2.
+
+    Returns:
+        dict: term name → limit.
+    """
+    sp = scene["species"]
+    masses = [sphere_mass(s["radius"], s["density"]) for s in sp]
+    c = scene["contact"]
+    meff = min(a * b / (a + b) for a in masses for b in masses)
+    lim = {"contact normal": 2.0 / math.sqrt(c["kn"] / meff)}
+    if c["mu"] > 0 and c["kt"] > 0:
+        lim["contact tangential"] = 2.0 / math.sqrt(c["kt"] / (2.0 / 7.0 * meff))
+    for s, m in zip(sp, masses):
+        if s["drag"] > 0:
+            lim[f"drag on {s['name']}"] = 2.0 * m / s["drag"]
+    pl = scene["plate"]
+    if pl is not None:
+        for s, m in zip(sp, masses):
+            if s["plate"]:
+                if pl["kt"] > 0:
+                    lim[f"plate spring on {s['name']}"] = 2.0 / math.sqrt(pl["kt"] / m)
+                if pl["gamma_t"] > 0:
+                    lim["plate damping"] = 2.0 / pl["gamma_t"]
+    return lim
+
+
+def plate_rests(scene: Scene) -> list[str]:
+    """Problems with the plate's normal contact: it must be overdamped, γ_n ≥ 2√(k_n/m) (the wall law
+    damps with m γ_n v_n), so that a particle rests on the plate under the load m g."""
+    pl = scene["plate"]
+    out = []
+    if pl is None:
+        return out
+    for sp in scene["species"]:
+        crit = 2.0 * math.sqrt(pl["kn"] / sphere_mass(sp["radius"], sp["density"]))
+        if sp["plate"] and pl["gamma_n"] < crit:
+            out.append(f"plate.gamma_n = {pl['gamma_n']:g}: the plate's normal contact must be overdamped for "
+                       f"species {sp['name']} (gamma_n >= 2 sqrt(kn/m) = {crit:.4g}) so that it rests under m g")
+    return out
