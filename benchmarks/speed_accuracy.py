@@ -12,9 +12,10 @@ Three tests, each against a converged reference (float64 velocity-Verlet at a sm
       its own uncertainty is estimated from the Δt = 2e-5 run.
 (iii) the paper's order parameter OP = Δ_s²(1), the stroboscopic one-cycle MSD of the x
       coordinate (taichi_gran.analysis.OrderParameter), same N = 200 system, ``--op-cycles``
-      (default 100) cycles, the first 20 skipped. Reference Δt = 5e-5. The trajectories are
+      (default 100) cycles, the first 20 skipped. Reference Δt = 1e-4, the mean of the run from the
+      file and ``--op-ensemble`` (3) runs from starts moved by ±L·6e-8. The trajectories are
       chaotic, so below some Δt the difference is only statistical: the figure shows the
-      reference's ±2 s.e.m. band.
+      spread of those reference runs (the statistical floor of this test).
 
 Cost = wall-clock seconds of ``advance`` (``sim.wall_time``) per simulated time unit (one driving
 cycle), on this machine. Runs that stop with SimulationError are drawn as "x" markers at the top
@@ -108,13 +109,13 @@ def positions(dt, integrator, precision, cycles, data=DATA200):
             sim.state.unwrapped_positions())
 
 
-def order_parameter(dt, integrator, precision, cycles, transient):
+def order_parameter(dt, integrator, precision, cycles, transient, data=DATA200):
     import numpy as np
 
     from taichi_gran import Simulation, SimulationError
     from taichi_gran.analysis import OrderParameter
 
-    sim = Simulation(_scene(str(DATA200), dt, integrator, precision))
+    sim = Simulation(_scene(str(data), dt, integrator, precision))
     spc = sim.scene.steps_per_cycle
     frames = [sim.state.unwrapped_positions()]
     try:
@@ -131,6 +132,20 @@ def order_parameter(dt, integrator, precision, cycles, transient):
     return dict(op=op.op, op_sem=op.op_sem, steps=cycles * spc, timed_steps=cycles * spc - 1, wall=sim.wall_time - w0)
 
 
+def _perturbed(tmp, job):
+    """The N = 200 start with every coordinate moved by a random ±``perturb`` (L·6e-8: float32 rounding)."""
+    import numpy as np
+
+    from taichi_gran.lammps_io import read_data, write_data
+
+    d = read_data(DATA200)
+    rng = np.random.default_rng(job.get("seed", 7))
+    d.x = d.x + rng.uniform(-1, 1, d.x.shape) * job["perturb"]
+    path = Path(tmp) / f"perturbed_{job.get('seed', 7)}.data"
+    write_data(path, d)
+    return path
+
+
 def worker(a):
     import numpy as np
 
@@ -145,15 +160,7 @@ def worker(a):
         if test == "collision":
             r = collision(str(cfile), dt, integ, prec)
         elif test == "positions":
-            data = DATA200
-            if job.get("perturb"):  # the start rounded as float32 would round it: ±L·6e-8 random
-                from taichi_gran.lammps_io import read_data, write_data
-
-                d = read_data(DATA200)
-                rng = np.random.default_rng(7)
-                d.x = d.x + rng.uniform(-1, 1, d.x.shape) * job["perturb"]
-                data = tmp / "perturbed.data"
-                write_data(data, d)
+            data = _perturbed(tmp, job) if job.get("perturb") else DATA200
             r, x = positions(dt, integ, prec, a["pos_cycles"], data)
             if x is not None:
                 if job.get("save"):
@@ -164,7 +171,8 @@ def worker(a):
                     r["rms_dx"] = float(np.sqrt((d ** 2).sum(1).mean()))
                     r["max_dx"] = float(np.abs(d).max())
         else:
-            r = order_parameter(dt, integ, prec, a["op_cycles"], a["op_transient"])
+            data = _perturbed(tmp, job) if job.get("perturb") else DATA200
+            r = order_parameter(dt, integ, prec, a["op_cycles"], a["op_transient"], data)
         r.update(job)
         r["elapsed"] = time.perf_counter() - t0
         out.append(r)
@@ -188,17 +196,25 @@ def main_run(args):
                     dict(test="positions", dt=args.ref_dt_pos, integrator="velocity_verlet", precision="float64",
                          perturb=6e-8 * L200),
                     dict(test="op", dt=args.ref_dt_op, integrator="velocity_verlet", precision="float64")]
+        # statistically equivalent copies of the OP reference: the start moved by ±L·6e-8 (different seeds)
+        ref_jobs += [dict(test="op", dt=args.ref_dt_op, integrator="velocity_verlet", precision="float64",
+                          perturb=6e-8 * L200, seed=100 + k) for k in range(args.op_ensemble)]
         print("references ...", flush=True)
         ref = C.run_worker(SCRIPT, dict(kind="w", jobs=ref_jobs[:2], **common), timeout=3600)
         ref += C.run_worker(SCRIPT, dict(kind="w", jobs=ref_jobs[2:], **common), timeout=3600)
         e_ref = ref[0]["e"]
         pos_ref_unc = ref[2]["rms_dx"]
         chaos_floor = ref[3]["rms_dx"]
-        op_ref, op_ref_sem = ref[4]["op"], ref[4]["op_sem"]
+        ops = [r["op"] for r in ref[4:]]
+        op_ref = sum(ops) / len(ops)
+        op_ref_sem = ref[4]["op_sem"]  # from one run's Δ²(n,1) spread, correlations ignored
+        op_spread = (sum((o - op_ref) ** 2 for o in ops) / (len(ops) - 1)) ** 0.5 / op_ref if len(ops) > 1 \
+            else float("nan")
         print(f"  e_ref = {e_ref:.8f} (analytic {E_ANALYTIC:.8f}); position reference uncertainty "
               f"(RMS, Δt = {2 * args.ref_dt_pos:g} vs {args.ref_dt_pos:g}) = {pos_ref_unc:.2e}; "
               f"start perturbed by ±L·6e-8 → RMS {chaos_floor:.2e} after {args.pos_cycles} cycles; "
-              f"OP_ref = {op_ref:.4g} ± {op_ref_sem:.2g}", flush=True)
+              f"OP_ref = {op_ref:.4g} (mean of {len(ops)} runs {['%.3g' % o for o in ops]}; their relative spread "
+              f"{op_spread:.2f}, one run's s.e.m. {op_ref_sem / op_ref:.2f})", flush=True)
         # ---- the methods, one subprocess per precision
         rows = []
         for prec in ("float64", "float32"):
@@ -229,7 +245,7 @@ def main_run(args):
                 if r["blew_up"] and per_step:
                     r["cost_s_per_cycle"] = C.median(per_step) / r["dt"]
     meta = dict(e_ref=e_ref, e_analytic=E_ANALYTIC, pos_ref_uncertainty=pos_ref_unc, chaos_floor=chaos_floor,
-                op_ref=op_ref,
+                op_ref=op_ref, op_ensemble=ops, op_spread=op_spread,
                 op_ref_sem=op_ref_sem, L=L200, float32_floor=L200 * 6e-8, references=ref,
                 elapsed_s=time.perf_counter() - t_start, machine=C.machine_notes(), args=vars(args))
     _write(rows, meta, args)
@@ -301,8 +317,10 @@ def _plot(rows, meta, args):
                 ax.axhline(meta["pos_ref_uncertainty"], color="k", ls="-.", lw=0.8,
                            label=f"reference uncertainty {meta['pos_ref_uncertainty']:.1e}")
             if test == "op":
-                band = 2 * meta["op_ref_sem"] / meta["op_ref"]
-                ax.axhline(band, color="k", ls="-.", lw=0.8, label=f"2 s.e.m. of OP_ref ({band:.2f})")
+                band = meta["op_spread"]
+                ax.axhline(band, color="k", ls="-.", lw=0.8,
+                           label=f"spread (1σ) of {len(meta['op_ensemble'])} reference runs from starts\n"
+                                 f"moved by ±L·6e-8: {band:.2f} (statistical floor)")
             if test == "collision":
                 ax.axhline(6e-8, color="gray", ls=":", label="float32 ε/2")
                 an = sorted([r for r in rows if r["test"] == "collision" and not r["blew_up"]
@@ -347,7 +365,7 @@ def _plot(rows, meta, args):
 
 def _summary(rows, meta):
     print(f"\nreferences: e_ref = {meta['e_ref']:.8f} (analytic {meta['e_analytic']:.8f}), OP_ref = "
-          f"{meta['op_ref']:.4g} ± {meta['op_ref_sem']:.2g}, float32 floor {meta['float32_floor']:.2e} at t = 0, "
+          f"{meta['op_ref']:.4g} (relative spread of the reference runs {meta['op_spread']:.2f}), float32 floor {meta['float32_floor']:.2e} at t = 0, "
           f"{meta['chaos_floor']:.2e} after the position test's cycles (chaotic amplification)")
     for test in ("collision", "positions", "op"):
         dts = sorted({r["dt"] for r in rows if r["test"] == test})
@@ -382,14 +400,15 @@ def main(argv=None):
     ap.add_argument("--op-transient", type=int, default=20)
     ap.add_argument("--ref-dt-collision", type=float, default=1e-6)
     ap.add_argument("--ref-dt-pos", type=float, default=1e-5)
-    ap.add_argument("--ref-dt-op", type=float, default=5e-5)
+    ap.add_argument("--ref-dt-op", type=float, default=1e-4)
+    ap.add_argument("--op-ensemble", type=int, default=3, help="extra perturbed OP reference runs")
     args = ap.parse_args(argv)
     ks_coll = [100000, 50000, 20000, 10000, 5000, 2000, 1000, 500, 200, 100, 75, 60, 50, 40, 35, 32, 30, 25]
     ks_pos = [10000, 5000, 2000, 1000, 500, 250, 200, 100, 75, 60, 50, 48, 45, 40, 30]
     ks_op = [10000, 5000, 2000, 1000, 500, 250, 200, 100, 75, 60, 50, 48, 45, 40]
     if args.quick:
         args.op_cycles, args.op_transient = 16, 4
-        args.ref_dt_pos, args.ref_dt_op = 2e-5, 2e-4
+        args.ref_dt_pos, args.ref_dt_op, args.op_ensemble = 2e-5, 2e-4, 2
         ks_coll = [10000, 1000, 200, 100, 50, 35, 30, 25]
         ks_pos = [5000, 1000, 200, 100, 50, 45, 40]
         ks_op = [2000, 1000, 200, 100, 50, 45]

@@ -62,8 +62,8 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     for i in range(n):
         if stats[ST_FLAG] and stats[ST_ERROR] == ERR_NONE:
             wrap_particle(i, x, image, lx, ly)
-            cx = ti.min(ti.cast(x[2 * i] / lx * ncx, ti.i32), ncx - 1)
-            cy = ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1)
+            cx = ti.max(0, ti.min(ti.cast(x[2 * i] / lx * ncx, ti.i32), ncx - 1))
+            cy = ti.max(0, ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1))
             cell_of[i] = cy * ncx + cx
             ti.atomic_add(cell_start[cy * ncx + cx + 1], 1)
     for _ in range(1):  # serial prefix sum (cells are few)

@@ -89,8 +89,10 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
     for c in range(ncell + 1):
         cell_start[c] = 0
     for i in range(n):
-        cx = ti.min(ti.cast(x[2 * i] / lx * ncx, ti.i32), ncx - 1)
-        cy = ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1)
+        # clamped: a particle that blew past the box (the step's velocity check stops the run) must
+        # not index outside the grid
+        cx = ti.max(0, ti.min(ti.cast(x[2 * i] / lx * ncx, ti.i32), ncx - 1))
+        cy = ti.max(0, ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1))
         c = cy * ncx + cx
         cell_of[i] = c
         cell_start[c + 1] += 1

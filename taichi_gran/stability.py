@@ -13,6 +13,10 @@ def stability_limits(scene: Scene) -> dict[str, float]:
     * contact (undamped spring, normal or tangential mode): Δt < 2/ω₀, ω₀² = k_n/m_eff,
       tangential ω² = k_t/((2/7) m_eff) for spheres with I = 0.4 m R²;
     * Stokes drag with the half-step velocity: Δt γ_v/m < 2;
+    * contact and drag together (the damping of both uses the half-step velocity):
+      Δt² ω₀² + 2Δt (γ_v/m + γ_n) < 4 — for the paper's system 0.0158, half the contact limit alone,
+      and measured 0.0161 on N = 200 (``benchmarks/stability.py``; dense packings with several
+      contacts per disk reach ~10 % lower);
     * plate: tangential spring ω² = k_t/m, damping Δt γ_t < 2.
 
     Returns:
@@ -28,6 +32,12 @@ def stability_limits(scene: Scene) -> dict[str, float]:
     for s, m in zip(sp, masses):
         if s["drag"] > 0:
             lim[f"drag on {s['name']}"] = 2.0 * m / s["drag"]
+    for sa, ma in zip(sp, masses):
+        for sb, mb in zip(sp, masses):
+            w2 = c["kn"] * (ma + mb) / (ma * mb)
+            b = max(sa["drag"] / ma, sb["drag"] / mb) + c["gamma_n"]
+            if b > c["gamma_n"]:
+                lim[f"contact + drag ({sa['name']}-{sb['name']})"] = (-b + math.sqrt(b * b + 4.0 * w2)) / w2
     pl = scene["plate"]
     if pl is not None:
         for s, m in zip(sp, masses):
