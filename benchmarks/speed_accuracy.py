@@ -51,12 +51,14 @@ BETA = GN / 2
 OMEGA_D = math.sqrt(KN / MEFF_SS - BETA ** 2)
 E_ANALYTIC = math.exp(-BETA * math.pi / OMEGA_D)
 T_CONTACT = math.pi / OMEGA_D
+NAMES = {"velocity_verlet": "velocity-Verlet", "euler": "semi-implicit Euler", "explicit_euler": "explicit Euler"}
 METHODS = [("velocity_verlet", "float64"), ("velocity_verlet", "float32"), ("euler", "float64"),
-           ("euler", "float32")]
+           ("euler", "float32"), ("explicit_euler", "float64")]
 STYLE = {("velocity_verlet", "float64"): dict(color="C0", marker="o", ls="-"),
          ("velocity_verlet", "float32"): dict(color="C0", marker="s", ls="--", mfc="none"),
          ("euler", "float64"): dict(color="C3", marker="^", ls="-"),
-         ("euler", "float32"): dict(color="C3", marker="v", ls="--", mfc="none")}
+         ("euler", "float32"): dict(color="C3", marker="v", ls="--", mfc="none"),
+         ("explicit_euler", "float64"): dict(color="C2", marker="D", ls="-.")}
 
 
 def inv(k):
@@ -295,7 +297,7 @@ def _plot(rows, meta, args):
                              key=lambda r: r["dt"])
                 ok = [r for r in sel if not r["blew_up"] and r["err"] > 0]
                 bad = [r for r in sel if r["blew_up"]]
-                lab = f"{'velocity-Verlet' if m[0] == 'velocity_verlet' else 'semi-implicit Euler'}, {m[1]}"
+                lab = f"{NAMES[m[0]]}, {m[1]}"
                 st = STYLE[m]
                 ax.plot([r[xkey] for r in ok], [r["err"] for r in ok], label=lab, color=st["color"],
                         marker=st["marker"], ls=st["ls"], mfc=st.get("mfc", st["color"]), ms=5)
@@ -385,7 +387,7 @@ def _summary(rows, meta):
             table.append(line)
         what = {"collision": "rel. error of e", "positions": "RMS |Δx|", "op": "rel. error of OP"}[test]
         print(f"\n{test}: {what} (cost in wall s per cycle)")
-        print(C.fmt_table(table, ["Δt", "VV f64", "VV f32", "Euler f64", "Euler f32"]))
+        print(C.fmt_table(table, ["Δt", "VV f64", "VV f32", "Euler f64", "Euler f32", "explicit Euler f64"]))
 
 
 def main(argv=None):

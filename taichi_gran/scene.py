@@ -95,6 +95,7 @@ INTEGRATION = {
     "dt_safety": Key(FLOAT, 0.1, lambda x: 0 < x <= 1, "0 < dt_safety <= 1 (fraction of the stability limit)"),
     "allow_unstable_dt": Key(bool, False),
     "max_overlap": Key(FLOAT, 0.5, lambda x: 0 < x < 2, "0 < max_overlap < 2 (fraction of the smaller radius)"),
+    "resort_every": Key(int, 100, _nonneg, "an integer >= 0 (frames between spatial re-sorts; 0 = never)"),
 }
 ENGINE = {
     "arch": Key(str, "cpu", lambda s: s in ("cpu", "gpu"), "'cpu' or 'gpu'"),

@@ -37,7 +37,7 @@ from .initial import check_box, initial_state
 from .neighbours import grid_shape
 from .scene import Scene, SceneError
 from .stability import plate_rests, stability_limits
-from .state import INERTIA, State
+from .state import INERTIA, State, spatial_order
 from .storage import RunWriter, open_run
 
 
@@ -237,6 +237,15 @@ class Simulation:
         self._raise_on_error(None)
         st.forces_valid = True
 
+    def resort(self) -> None:
+        """Renumber particles along the cell grid again: diffusion slowly scatters a sorted order,
+        and partners far apart in memory cost cache misses (``State.permute`` keeps every contact)."""
+        st = self.state
+        order = spatial_order(st.x, st.box, 2 * float(np.max(st.radius)) + self.scene["integration"]["skin"])
+        if not np.array_equal(order, np.arange(st.n)):
+            st.permute(order)
+            self._prepare()
+
     # ------------------------------------------------------------------ stepping
     def advance(self, nsteps: int, tracer_buf: np.ndarray | None = None) -> None:
         """Advance ``nsteps`` steps (one kernel launch on the serial structure, one per step on the
@@ -339,10 +348,14 @@ class Simulation:
                 finally:
                     if writer is not None and buf is not None and st.step > s0:
                         writer.append_tracers(np.arange(s0 + 1, st.step + 1), buf[: st.step - s0], self.dt)
-                if writer is not None and st.step % spf == 0:
-                    writer.append_frame(st, self.dt)
-                    nframes += 1
-                    if sc["output"]["checkpoint"] and nframes % checkpoint_every == 0:
+                if st.step % spf == 0:
+                    if writer is not None:
+                        writer.append_frame(st, self.dt)
+                        nframes += 1
+                    resort = sc["integration"]["resort_every"]
+                    if resort and (st.step // spf) % resort == 0:  # by absolute step: resumes alike
+                        self.resort()
+                    if writer is not None and sc["output"]["checkpoint"] and nframes % checkpoint_every == 0:
                         writer.write_checkpoint(st)
                 if bar is not None:
                     bar.update(n / spc)

@@ -26,6 +26,21 @@ DYNAMIC = ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_h
 STATIC = ("tag", "species", "radius", "mass")
 
 
+def spatial_order(x: np.ndarray, box, cutoff: float) -> np.ndarray:
+    """np.ndarray: particle order along the cell grid (cells of side ≥ ``cutoff``, serpentine rows).
+
+    Consecutive particles are then spatial neighbours, so a particle's partners sit close
+    in memory (``shared/docs/taichi-cpu-notes.md``: unsorted was 1.5× slower from N = 10,000).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    lx, ly = box
+    ncx, ncy = max(1, int(lx // cutoff)), max(1, int(ly // cutoff))
+    cx = np.clip((x[:, 0] / lx * ncx).astype(np.int64), 0, ncx - 1)
+    cy = np.clip((x[:, 1] / ly * ncy).astype(np.int64), 0, ncy - 1)
+    cx = np.where(cy % 2 == 1, ncx - 1 - cx, cx)  # serpentine: no jump at row ends
+    return np.argsort(cy * ncx + cx, kind="stable")
+
+
 def sphere_mass(radius: np.ndarray, density: np.ndarray) -> np.ndarray:
     """m = ρ (4π/3) R³, in the operation order of LAMMPS ``atom_vec_sphere`` (also in 2D)."""
     return density * (4.0 * math.pi / 3.0 * radius * radius * radius)
@@ -81,13 +96,7 @@ class State:
             cutoff: the cell side used for the spatial sort (the largest pair cutoff).
         """
         x_wrapped = np.asarray(x_wrapped, dtype=np.float64)
-        lx, ly = box
-        ncx, ncy = max(1, int(lx // cutoff)), max(1, int(ly // cutoff))
-        cx = np.minimum((x_wrapped[:, 0] / lx * ncx).astype(np.int64), ncx - 1)
-        cy = np.minimum((x_wrapped[:, 1] / ly * ncy).astype(np.int64), ncy - 1)
-        # serpentine rows keep consecutive particles neighbours across row ends too
-        cx = np.where(cy % 2 == 1, ncx - 1 - cx, cx)
-        order = np.argsort(cy * ncx + cx, kind="stable")
+        order = spatial_order(x_wrapped, box, cutoff)
         mass = sphere_mass(np.asarray(radius, np.float64), np.asarray(density, np.float64))
         return cls(box, x_wrapped[order], np.asarray(image)[order], np.asarray(v)[order], np.asarray(w)[order],
                    np.asarray(radius)[order], mass[order], np.asarray(species)[order], order, dtype=dtype,
@@ -112,6 +121,42 @@ class State:
         nb_j[:, :k] = self.nb_j
         nb_hist[:, :k] = self.nb_hist
         self.nb_j, self.nb_hist = nb_j, nb_hist
+
+    def permute(self, order: np.ndarray) -> None:
+        """Renumber the particles: new internal index k holds old particle ``order[k]``.
+
+        The neighbour list keeps every pair and its history: a pair whose owner (the lower index)
+        changes moves to the new owner's entries with ξ negated (ξ is antisymmetric). The list stays
+        valid (same pairs, same reference positions), so no rebuild is needed; only the order of
+        the force sums changes, i.e. results change at round-off.
+        """
+        order = np.asarray(order, dtype=np.int64)
+        n = self.n
+        new_index = np.empty(n, np.int64)
+        new_index[order] = np.arange(n)
+        # the list entries, in (old owner, entry) order
+        owner_old = np.repeat(np.arange(n), self.nb_count)
+        slot_old = np.arange(len(owner_old)) - np.repeat(np.cumsum(self.nb_count) - self.nb_count, self.nb_count)
+        a = new_index[owner_old]
+        b = new_index[self.nb_j[owner_old, slot_old]]
+        xi = self.nb_hist[owner_old, slot_old].copy()
+        swap = a > b
+        xi[swap] = -xi[swap]
+        owner, partner = np.where(swap, b, a), np.where(swap, a, b)
+        by_owner = np.argsort(owner, kind="stable")  # deterministic entry order
+        owner, partner, xi = owner[by_owner], partner[by_owner], xi[by_owner]
+        count = np.bincount(owner, minlength=n).astype(np.int32)
+        for k in DYNAMIC + STATIC:
+            if k not in ("nb_count", "nb_j", "nb_hist"):
+                setattr(self, k, np.ascontiguousarray(getattr(self, k)[order]))
+        if count.max(initial=0) > self.capacity:
+            self.grow_capacity(int(count.max()))
+        slot = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
+        self.nb_j[...] = 0
+        self.nb_hist[...] = 0
+        self.nb_j[owner, slot] = partner
+        self.nb_hist[owner, slot] = xi
+        self.nb_count = count
 
     # ------------------------------------------------------------------ views in id order
     def _by_id(self, a):

@@ -183,3 +183,49 @@ def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically():
         np.testing.assert_allclose(sim.state.angular_velocities(), ref["omega"][k], rtol=0, atol=1e-8)
     for key in ("x", "v", "w", "nb_hist"):
         assert np.array_equal(runs[0][key], runs[1][key]), key
+
+
+def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng):
+    """State.permute (used by the periodic spatial re-sort) with a random order mid-run: the same
+    touching pairs with the same history (sign follows the owner), and the trajectory continues
+    to round-off (only the order of the force sums changed)."""
+    _, scene = lammps_scene("mu1_gt")
+    a, b = Simulation(scene), Simulation(scene)
+    a.advance(500)
+    b.advance(500)
+
+    def contacts(st):
+        ids, xi = st.contact_pairs()
+        flip = ids[:, 0] > ids[:, 1]  # express every pair as (lower id, higher id)
+        ids[flip] = ids[flip][:, ::-1]
+        xi[flip] = -xi[flip]
+        order = np.lexsort((ids[:, 1], ids[:, 0]))
+        return ids[order], xi[order]
+
+    before = contacts(b.state)
+    b.state.permute(rng.permutation(b.state.n))
+    b._prepare()
+    after = contacts(b.state)
+    np.testing.assert_array_equal(after[0], before[0])
+    np.testing.assert_array_equal(after[1], before[1])
+    assert len(before[0]) > 100
+    a.advance(500)
+    b.advance(500)
+    np.testing.assert_allclose(b.state.unwrapped_positions(), a.state.unwrapped_positions(), rtol=0, atol=1e-10)
+    assert b.rebuilds == a.rebuilds
+
+
+def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path):
+    """With a re-sort every frame, reruns and a resume still give bit-identical frames."""
+    data = {"system": {"n": 150, "phi": 0.8, "seed": 5}, "contact": {"mu": 1.0},
+            "integration": {"resort_every": 1}, "output": {"cycles": 4}}
+    full = tmp_path / "full.h5"
+    sim = Simulation(Scene.from_dict(data))
+    tags = sim.state.tag.copy()
+    sim.run(out=full)
+    assert np.any(sim.state.tag != tags)  # the re-sort did renumber particles
+    part = tmp_path / "part.h5"
+    Simulation(Scene.from_dict(data)).run(cycles=2, out=part)
+    Simulation.from_checkpoint(part).run(cycles=2, out=part, append=True)
+    with h5py.File(full) as f, h5py.File(part) as p:
+        assert np.array_equal(f["particles/all/position/value"][...], p["particles/all/position/value"][...])
