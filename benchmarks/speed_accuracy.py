@@ -1,5 +1,5 @@
 """Error vs cost: Δt from well below to beyond the stability limit, float32 vs float64,
-velocity-Verlet vs semi-implicit Euler (``integration.integrator: euler``).
+velocity-Verlet vs semi-implicit and explicit Euler (``integration.integrator: euler | explicit_euler``).
 
 Three tests, each against a converged reference (float64 velocity-Verlet at a small Δt):
 
@@ -221,7 +221,7 @@ def main_run(args):
         rows = []
         for prec in ("float64", "float32"):
             jobs = []
-            for integ in ("velocity_verlet", "euler"):
+            for integ in sorted({m[0] for m in METHODS if m[1] == prec}):
                 jobs += [dict(test="collision", dt=dt, integrator=integ, precision=prec) for dt in args.dts_collision]
                 jobs += [dict(test="positions", dt=dt, integrator=integ, precision=prec) for dt in args.dts_pos]
                 jobs += [dict(test="op", dt=dt, integrator=integ, precision=prec) for dt in args.dts_op]

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 import tempfile
@@ -272,7 +271,6 @@ def make_jammed(path, tmp, phi=0.86):
 
 
 def main(argv=None):
-    import numpy as np
 
     from taichi_gran.lammps_io import read_data
 

@@ -192,9 +192,9 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
     n = radius.shape[0]
     ti.loop_config(serialize=True)
     for _ in range(1):
-        needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j, new_hist,
-                                 cell_start, cell_cursor, cell_items, cell_of, n, cap,
-                                 params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
+        needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
+                                 new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap, params[P_LX],
+                                 params[P_LY], params[P_SKIN], ncx, ncy)
         if needed > 0:
             stats[ST_ERROR] = ERR_OVERFLOW
             stats[ST_NEEDED] = needed

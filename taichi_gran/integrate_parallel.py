@@ -16,9 +16,9 @@ step a no-op, so the caller finds the state of the failing step.
 
 import taichi as ti
 
-from .contacts import pair_force, plate_force
+from .contacts import pair_force
 from .integrate import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, P_DT, P_GN, P_GT, P_KN,
-                        P_KT, P_LX, P_LY, P_MAXOVL, P_MU, P_PG, P_PGT, P_PKT, P_PMU, P_SKIN, P_VMAX, 
+                        P_KT, P_LX, P_LY, P_MAXOVL, P_MU, P_SKIN, P_VMAX, 
                         ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_FLAG, ST_NEEDED, ST_REBUILDS, ST_STEPS,
                         drive_force, external_force_on, kick_drift, second_kick, store_tracers)
 from .neighbours import min_image, wrap_particle

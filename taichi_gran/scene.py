@@ -108,7 +108,8 @@ INITIAL = {
     "source": Key(str, "packing", lambda s: s in ("packing", "lammps", "hdf5"), "'packing', 'lammps' or 'hdf5'"),
     "path": Key(str, None, None, "", nullable=True),
     "frame": Key(int, -1),
-    "overlap_tol": Key(FLOAT, 1e-3, lambda x: 0 < x < 1, "0 < overlap_tol < 1 (largest overlap / smaller radius after packing)"),
+    "overlap_tol": Key(FLOAT, 1e-3, lambda x: 0 < x < 1,
+                       "0 < overlap_tol < 1 (largest overlap / smaller radius after packing)"),
     "velocity": Key(str, "zero", lambda s: s in ("zero", "keep"), "'zero' or 'keep' (from the source file)"),
 }
 OUTPUT = {
@@ -134,7 +135,8 @@ DEFAULT_SPECIES = [
 def _typename(kind) -> str:
     if kind is FLOAT:
         return "a number"
-    return {int: "an integer", str: "a string", bool: "true/false", list: "a list", dict: "a mapping"}.get(kind, str(kind))
+    names = {int: "an integer", str: "a string", bool: "true/false", list: "a list", dict: "a mapping"}
+    return names.get(kind, str(kind))
 
 
 def _check_value(path: str, value, key: Key, errors: list[str]):

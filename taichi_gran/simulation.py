@@ -22,7 +22,6 @@ step kernels of :mod:`taichi_gran.integrate`. The time loop of :meth:`Simulation
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from pathlib import Path

@@ -243,7 +243,8 @@ class State:
         missing = [k for k in DYNAMIC + STATIC if k not in g] + [a for a in ("box", "dtype", "step", "forces_valid")
                                                                  if a not in g.attrs]
         if missing or not g.attrs.get("complete", 0):
-            raise ValueError(f"{g.file.filename}: checkpoint incomplete (missing {', '.join(missing) or 'complete flag'})")
+            what = ", ".join(missing) or "complete flag"
+            raise ValueError(f"{g.file.filename}: checkpoint incomplete (missing {what})")
         st = cls.__new__(cls)
         st.box = tuple(float(b) for b in g.attrs["box"])
         st.dtype = np.dtype(str(g.attrs["dtype"]))

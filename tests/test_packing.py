@@ -1,6 +1,5 @@
 """Tests of taichi_gran.packing against a brute-force O(N^2) minimum-image oracle."""
 import math
-import time
 
 import numpy as np
 import pytest

@@ -1,7 +1,6 @@
 """Run files: layout, bit-identical reruns, bit-identical resume, starting from stored states."""
 import subprocess
 import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
