@@ -23,7 +23,7 @@ vec2 = ti.math.vec2
 
 @ti.func
 def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
-               kn, kt, gamma_n, gamma_t, mu, dt, update_history: ti.i32, friction: ti.template()):
+               kn, kt, gamma_n, gamma_t, mu, dt, update_history: ti.template(), friction: ti.template()):
     """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²).
 
     Args:
@@ -31,8 +31,10 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         vi, vj, wi, wj: velocities and ω_z (half-step values inside a step).
         ri, rj: radii; meff: m_i m_j/(m_i + m_j) (the caller may cache it per list entry).
         xi: the stored tangential history ξ of the pair (owner i's sign convention).
-        update_history: 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
-        friction: static; False drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too).
+        update_history: static; 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
+        friction: static; 0 drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too),
+            1 has no tangential damping (γ_t = 0, the paper's case: the terms in γ_t are exactly
+            zero, so leaving them out changes no bit and saves ~7 % of a step), 2 the full law.
 
     Returns:
         (F, tor3, xi_new): force on i (−F on j), τ_z contribution per unit radius
@@ -54,18 +56,23 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         wr3 = (ri * wi + rj * wj) * rinv
         # LAMMPS: vtr1 = vt1 - (delz*wr2 - dely*wr3), vtr2 = vt2 - (delx*wr3 - delz*wr1), z terms are 0.
         vtr = vec2(vt[0] + d[1] * wr3, vt[1] - d[0] * wr3)
-        if update_history:
+        if ti.static(update_history):
             xi_new = xi_new + vtr * dt
         shrmag2 = xi_new.dot(xi_new)  # LAMMPS tests shrmag = sqrt(.) != 0: the same as shrmag² != 0
         rsht = (xi_new[0] * d[0] + xi_new[1] * d[1]) * rsqinv
-        if update_history:
+        if ti.static(update_history):
             xi_new = xi_new - rsht * d
-        fs = -(kt * xi_new + meff * gamma_t * vtr)
+        fs = -(kt * xi_new)
+        if ti.static(friction == 2):
+            fs = -(kt * xi_new + meff * gamma_t * vtr)
         fsmag = ti.sqrt(fs.dot(fs))
         fn = mu * ti.abs(ccel * r)
         if fsmag > fn:
             if shrmag2 != 0.0:
-                xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
+                if ti.static(friction == 2):
+                    xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
+                else:
+                    xi_new = (fn / fsmag) * xi_new
                 fs = fs * (fn / fsmag)
             else:
                 fs = vec2(0.0, 0.0)
@@ -75,7 +82,7 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
 
 
 @ti.func
-def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti.i32):
+def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti.template()):
     """Tangential plate contact of one particle (surface system), updating its history.
 
     The plate is infinitely heavy (m_eff = m) and carries the normal load N = m g, so
@@ -86,7 +93,7 @@ def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti
         (F, xi_new): the plate force on the particle and the updated history.
     """
     xi_new = xi
-    if update_history:
+    if ti.static(update_history):
         xi_new = xi + v * dt
     shrmag2 = xi_new.dot(xi_new)
     fs = -(kt * xi_new + m * gamma_t * v)

@@ -45,7 +45,7 @@ nd = ti.types.ndarray()
 def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(),
                 radius: ti.template(), mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(),
                 nb_hist: ti.template(), nb_meff: ti.template(), params: ti.template(), stats: ti.template(),
-                n: ti.i32, cap: ti.i32, step: ti.i64, update_history: ti.i32, friction: ti.template()):
+                n: ti.i32, cap: ti.i32, step: ti.i64, update_history: ti.template(), friction: ti.template()):
     """Accumulate all pair forces and torques (serial half list, Newton's third law).
 
     The force on the owner i is summed in registers and stored once; partners j receive
@@ -99,7 +99,7 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
 @ti.func
 def external_force_on(i, v: ti.template(), f: ti.template(), mass: ti.template(), drag: ti.template(),
                       driven: ti.template(), plate_on: ti.template(), plate_hist: ti.template(),
-                      params: ti.template(), fy, update_history: ti.i32, use_drag: ti.template(),
+                      params: ti.template(), fy, update_history: ti.template(), use_drag: ti.template(),
                       use_drive: ti.template(), use_plate: ti.template()):
     """Add drag −γ_v v, plate friction and the drive ``fy`` to particle i, in LAMMPS's fix order."""
     if ti.static(use_drag):

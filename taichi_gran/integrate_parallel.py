@@ -39,7 +39,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                   hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                   nb_count: nd, nb_j: nd, nb_hist: nd, new_count: nd, new_j: nd, new_hist: nd,
                   cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
-                  params: nd, stats: nd, cap: ti.i32, step: ti.i64, setup: ti.i32, dt64: ti.f64,
+                  params: nd, stats: nd, cap: ti.i32, step: ti.i64, setup: ti.template(), dt64: ti.f64,
                   F0: ti.f64, omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32,
                   friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
                   use_plate: ti.template(), method: ti.template()):
@@ -50,7 +50,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     # 1. first kick and drift (not in setup); flag a rebuild
     for i in range(n):
         if stats[ST_ERROR] == ERR_NONE:
-            if setup:
+            if ti.static(setup):
                 stats[ST_FLAG] = 1
             elif kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
                 stats[ST_FLAG] = 1  # every writer stores the same value
@@ -149,7 +149,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                     meff = mass[i] * mass[j] / (mass[i] + mass[j])
                     F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), w[i], w[j], ri, radius[j],
                                                meff, hist, params[P_KN], params[P_KT], params[P_GN],
-                                               params[P_GT], params[P_MU], dt, 1 - setup, friction)
+                                               params[P_GT], params[P_MU], dt, ti.static(1 - setup), friction)
                     fi += F
                     if ti.static(friction):
                         ti_acc -= ri * tor3
@@ -170,15 +170,15 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     for i in range(n):
         # finish the failing step too (not after an overflow: its forces were never computed)
         if stats[ST_ERROR] == ERR_NONE or (stats[ST_ERR_STEP] == step and stats[ST_ERROR] != ERR_OVERFLOW):
-            external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1 - setup,
+            external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, ti.static(1 - setup),
                               use_drag, use_drive, use_plate)
-            if not setup:
+            if ti.static(not setup):
                 sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
                 if not (sp2 <= vmax2):
                     _fail(stats, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)
     for _ in range(1):
         done = stats[ST_ERROR] == ERR_NONE or (stats[ST_ERR_STEP] == step and stats[ST_ERROR] != ERR_OVERFLOW)
-        if done and not setup:
+        if done and ti.static(not setup):
             stats[ST_STEPS] += 1
 
 

@@ -130,7 +130,8 @@ class Simulation:
         self._alloc_scratch()
         self._stats = np.zeros(8, np.int64)
         self.flags = dict(
-            friction=int(c["mu"] > 0),
+            # 0: no tangential force; 1: friction without, 2: with tangential damping γ_t
+            friction=0 if c["mu"] == 0 else (2 if c["gamma_t"] > 0 else 1),
             use_drag=int(bool(np.any(self._drag > 0))),
             use_drive=int((self._F0 != 0 or self._Fc != 0) and bool(np.any(self._driven))),
             use_plate=int(bool(np.any(self._plate_on))),

@@ -53,14 +53,14 @@ def test_head_on_collision_restitution_and_contact_time(ra, rb):
 
 # ---------------------------------------------------------------- stick / slip, kernel vs oracle
 @ti.kernel
-def _pair_kernel(inp: ti.types.ndarray(), out: ti.types.ndarray(), update: ti.i32):
+def _pair_kernel(inp: ti.types.ndarray(), out: ti.types.ndarray(), update: ti.template()):
     for c in range(inp.shape[0]):
         d = ti.math.vec2(inp[c, 0], inp[c, 1])
         F, tor3, xi = pair_force(d, d.dot(d), ti.math.vec2(inp[c, 2], inp[c, 3]),
                                  ti.math.vec2(inp[c, 4], inp[c, 5]), inp[c, 6], inp[c, 7], inp[c, 8], inp[c, 9],
                                  inp[c, 10] * inp[c, 11] / (inp[c, 10] + inp[c, 11]),
                                  ti.math.vec2(inp[c, 12], inp[c, 13]),
-                                 inp[c, 14], inp[c, 15], inp[c, 16], inp[c, 17], inp[c, 18], inp[c, 19], update, 1)
+                                 inp[c, 14], inp[c, 15], inp[c, 16], inp[c, 17], inp[c, 18], inp[c, 19], update, 2)
         out[c, 0], out[c, 1], out[c, 2], out[c, 3], out[c, 4] = F[0], F[1], tor3, xi[0], xi[1]
 
 
