@@ -349,7 +349,7 @@ def _plot(rows, meta, args):
         st = STYLE[m]
         ax.plot([r["dt"] for r in sel], [r["e"] for r in sel], color=st["color"], marker=st["marker"], ls=st["ls"],
                 mfc=st.get("mfc", st["color"]), ms=5,
-                label=f"{'VV' if m[0] == 'velocity_verlet' else 'Euler'} {m[1]}")
+                label=f"{NAMES[m[0]]} {m[1]}")
     ax.axhline(E_ANALYTIC, color="k", lw=0.8, label=f"analytic e = {E_ANALYTIC:.5f}")
     ax.axvline(2.0 / math.sqrt(KN / MEFF_SS), color="C2", lw=0.8, ls="--", label="2/ω₀")
     ax.set_xscale("log")
