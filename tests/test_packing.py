@@ -141,8 +141,9 @@ def test_above_jamming_raises_quickly(n, max_seconds):
     with pytest.raises(PackingError) as info:  # returns (max_seconds bounds the search) instead of hanging
         make_packing(radius, box, seed=1, max_seconds=max_seconds)
     msg = str(info.value)
-    assert "phi = 0.8600" in msg and ("max overlap" in msg or "max_seconds" in msg)
-    assert "phi_J ~ 0.843" in msg
+    names_the_limit = "phi_J ~ 0.843" in msg
+    names_what_was_reached = "max overlap" in msg or "max_seconds" in msg
+    assert "phi = 0.8600" in msg and names_the_limit and names_what_was_reached
 
 
 def _bad_calls():
