@@ -223,11 +223,19 @@ class State:
         self.forces_valid = bool(snap["forces_valid"])
 
     def to_group(self, g) -> None:
-        """Write the complete state (internal order) into an h5py group."""
+        """Write the complete state (internal order) into an h5py group.
+
+        Datasets of unchanged shape and type are overwritten in place, so rewriting a checkpoint
+        does not grow the file (HDF5 does not reuse the space of deleted datasets).
+        """
         for k in DYNAMIC + STATIC:
+            a = getattr(self, k)
+            if k in g and g[k].shape == a.shape and g[k].dtype == a.dtype:
+                g[k][...] = a
+                continue
             if k in g:
                 del g[k]
-            g.create_dataset(k, data=getattr(self, k))
+            g.create_dataset(k, data=a)
         g.attrs["step"] = self.step
         g.attrs["forces_valid"] = int(self.forces_valid)
         g.attrs["box"] = np.array(self.box)

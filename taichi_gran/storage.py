@@ -134,20 +134,26 @@ class RunWriter:
         self._append(t["velocity"], buf[:, :, 2:].astype(np.float64))
 
     def write_checkpoint(self, state) -> None:
-        """Replace ``/checkpoint`` with the complete state (bit-identical resume).
+        """Point ``/checkpoint`` at a fresh copy of the complete state (bit-identical resume).
 
-        Written into a new group that is marked complete and only then renamed over the old
-        one, so a writer killed mid-way leaves the previous checkpoint intact.
+        Two slots, ``/checkpoint_slots/0`` and ``/1``, take turns: the new state is written into
+        the slot ``/checkpoint`` does not point at, marked complete, and only then does the (soft)
+        link move. A writer killed mid-way leaves the previous checkpoint intact, and the slots are
+        overwritten in place, so a long run's file does not grow with every checkpoint.
         """
-        if "checkpoint_tmp" in self.h5:
-            del self.h5["checkpoint_tmp"]
-        g = self.h5.create_group("checkpoint_tmp")
+        slots = self.h5.require_group("checkpoint_slots")
+        link = self.h5.get("checkpoint", getlink=True)
+        current = link.path if isinstance(link, h5py.SoftLink) else None
+        target = "/checkpoint_slots/1" if current == "/checkpoint_slots/0" else "/checkpoint_slots/0"
+        g = slots.require_group(target.rsplit("/", 1)[1])
+        g.attrs["complete"] = 0
+        self.h5.flush()
         state.to_group(g)
         g.attrs["complete"] = 1
         self.h5.flush()
-        if "checkpoint" in self.h5:
+        if "checkpoint" in self.h5 or link is not None:
             del self.h5["checkpoint"]
-        self.h5.move("checkpoint_tmp", "checkpoint")
+        self.h5["checkpoint"] = h5py.SoftLink(target)
         self.h5.flush()
 
     def close(self, status: str = "complete") -> None:

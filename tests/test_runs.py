@@ -164,3 +164,20 @@ def test_cli_bad_files_give_one_line_errors(tmp_path, argv, message):
     p = subprocess.run([sys.executable, "-m", "taichi_gran.cli", *args], capture_output=True, text=True, timeout=300)
     assert p.returncode == 2, p.stderr
     assert message in p.stderr and "Traceback" not in p.stderr
+
+
+def test_checkpoints_do_not_grow_the_file(tmp_path):
+    """Checkpointing every frame for 20 frames costs about two checkpoints of space (two slots
+    overwritten in place), not twenty."""
+    sizes = {}
+    for every in (None, 1):
+        out = tmp_path / f"cp{every}.h5"
+        output = dict(SMALL["output"], checkpoint=every is not None, checkpoint_every=every or 1, tracers=[])
+        sim = Simulation(Scene.from_dict(dict(SMALL, output=output)))
+        sim.run(cycles=20, out=out)
+        sizes[every] = out.stat().st_size
+    one = sum(a.nbytes for a in sim.state.snapshot().values() if hasattr(a, "nbytes"))
+    one += sim.state.tag.nbytes + sim.state.species.nbytes + sim.state.radius.nbytes + sim.state.mass.nbytes
+    assert sizes[1] - sizes[None] < 3 * one + 64 * 1024  # + metadata of the two slot groups
+    with h5py.File(tmp_path / "cp1.h5") as h:
+        assert h["checkpoint"].attrs["step"] == 20000 and h["checkpoint"].attrs["complete"] == 1
