@@ -243,7 +243,7 @@ class Simulation:
         st = self.state
         order = spatial_order(st.x, st.box, 2 * float(np.max(st.radius)) + self.scene["integration"]["skin"])
         if not np.array_equal(order, np.arange(st.n)):
-            st.permute(order)
+            st.permute(order, full_list=self.structure == "parallel")
             self._prepare()
 
     # ------------------------------------------------------------------ stepping

@@ -122,13 +122,15 @@ class State:
         nb_hist[:, :k] = self.nb_hist
         self.nb_j, self.nb_hist = nb_j, nb_hist
 
-    def permute(self, order: np.ndarray) -> None:
+    def permute(self, order: np.ndarray, full_list: bool = False) -> None:
         """Renumber the particles: new internal index k holds old particle ``order[k]``.
 
-        The neighbour list keeps every pair and its history: a pair whose owner (the lower index)
-        changes moves to the new owner's entries with ξ negated (ξ is antisymmetric). The list stays
-        valid (same pairs, same reference positions), so no rebuild is needed; only the order of
-        the force sums changes, i.e. results change at round-off.
+        The neighbour list keeps every pair and its history. In the half list (serial structure) a
+        pair whose owner (the lower index) changes moves to the new owner's entries with ξ negated
+        (ξ is antisymmetric); the full list (``full_list``, parallel structure) keeps both copies
+        and only renames them. Entries are ordered by partner. The list stays valid (same pairs,
+        same reference positions), so no rebuild is needed; only the order of the force sums
+        changes, i.e. results change at round-off.
         """
         order = np.asarray(order, dtype=np.int64)
         n = self.n
@@ -140,10 +142,10 @@ class State:
         a = new_index[owner_old]
         b = new_index[self.nb_j[owner_old, slot_old]]
         xi = self.nb_hist[owner_old, slot_old].copy()
-        swap = a > b
+        swap = (a > b) & (not full_list)
         xi[swap] = -xi[swap]
         owner, partner = np.where(swap, b, a), np.where(swap, a, b)
-        by_owner = np.argsort(owner, kind="stable")  # deterministic entry order
+        by_owner = np.lexsort((partner, owner))  # deterministic, partners in increasing order
         owner, partner, xi = owner[by_owner], partner[by_owner], xi[by_owner]
         count = np.bincount(owner, minlength=n).astype(np.int32)
         for k in DYNAMIC + STATIC:

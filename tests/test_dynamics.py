@@ -185,11 +185,13 @@ def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically():
         assert np.array_equal(runs[0][key], runs[1][key]), key
 
 
-def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng):
-    """State.permute (used by the periodic spatial re-sort) with a random order mid-run: the same
-    touching pairs with the same history (sign follows the owner), and the trajectory continues
-    to round-off (only the order of the force sums changed)."""
+@pytest.mark.parametrize("structure", ["serial", "parallel"])
+def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, structure):
+    """State.permute (used by the periodic spatial re-sort) with a random order mid-run, for the
+    half list and the full list: the same touching pairs with the same history (sign follows the
+    owner), and the trajectory continues to round-off (only the order of the force sums changed)."""
     _, scene = lammps_scene("mu1_gt")
+    scene = scene.replace(engine={"structure": structure})
     a, b = Simulation(scene), Simulation(scene)
     a.advance(500)
     b.advance(500)
@@ -203,7 +205,7 @@ def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng):
         return ids[order], xi[order]
 
     before = contacts(b.state)
-    b.state.permute(rng.permutation(b.state.n))
+    b.state.permute(rng.permutation(b.state.n), full_list=structure == "parallel")
     b._prepare()
     after = contacts(b.state)
     np.testing.assert_array_equal(after[0], before[0])
