@@ -4,8 +4,8 @@
 # §3.2.2: plate friction on the small (driven) particles only; Stokes drag only on the large ones, with
 # γ_v = 5 (Table 1 says γ_v plays the role of the plate's γ_t; the paper gives no value for this system);
 # no inter-particle friction (μ = 0). F0 = 8 μ_s m_s g = 4.18879: the paper gives no F0 values, so the series spans
-# 2, 4, 8 × the sliding threshold μ_s m_s g = 0.5236 (a free small disk then slips by ~0.02, 0.1, 0.3 d per half
-# cycle, small against d as the paper describes). Expect diffusion at low F0 and caging (glass) at high F0.
+# 2, 4, 8 × the sliding threshold μ_s m_s g = 0.5236; a free small disk then oscillates with slip amplitude
+# 0.03, 0.10, 0.27 d (rigid-plastic estimate, tests/test_plate.py), small against d as the paper describes. Expect diffusion at low F0 and caging (glass) at high F0.
 name: surface_fig4_phi0825_F0_high
 system: {n: 2500, phi: 0.825, seed: 1}
 species:
