@@ -139,8 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .scene import SceneError
-    from .simulation import SimulationError
+    try:
+        from .scene import SceneError
+        from .simulation import SimulationError
+    except (ImportError, KeyboardInterrupt) as e:
+        print(f"taichi-gran: cannot start: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
 
     try:
         return args.func(args)
@@ -151,7 +155,8 @@ def main(argv=None) -> int:
         print(f"taichi-gran: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("taichi-gran: interrupted; the run file says status 'failed: KeyboardInterrupt'", file=sys.stderr)
+        note = "; the run file says status 'failed: KeyboardInterrupt'" if args.command in ("run", "resume") else ""
+        print(f"taichi-gran: interrupted{note}", file=sys.stderr)
         return 130
     except Exception as e:  # a bug or an unforeseen input: one line, the traceback only on request
         if args.debug:

@@ -378,8 +378,12 @@ class Simulation:
     def from_checkpoint(cls, path: str | Path) -> "Simulation":
         """Continue a run file from its checkpoint: same scene, bit-identical state."""
         with open_run(path) as h:
-            if "checkpoint" not in h:
+            group = h["checkpoint"] if "checkpoint" in h else None
+            if group is None and "checkpoint_slots" in h:  # killed while relinking: take the newest complete slot
+                slots = [g for g in h["checkpoint_slots"].values() if g.attrs.get("complete", 0)]
+                group = max(slots, key=lambda g: int(g.attrs["step"]), default=None)
+            if group is None:
                 raise SceneError(f"{path}: has no checkpoint (written with output.checkpoint: false?)")
             scene = Scene(yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]), source=str(path))
-            state = State.from_group(h["checkpoint"])
+            state = State.from_group(group)
         return cls(scene, state=state)

@@ -13,7 +13,7 @@ def stability_limits(scene: Scene) -> dict[str, float]:
     * contact (undamped spring, normal or tangential mode): Δt < 2/ω₀, ω₀² = k_n/m_eff,
       tangential ω² = k_t/((2/7) m_eff) for spheres with I = 0.4 m R²;
     * Stokes drag with the half-step velocity: Δt γ_v/m < 2;
-    * contact and drag together (the damping of both uses the half-step velocity):
+    * contact with its damping and the drag together (both use the half-step velocity):
       Δt² ω₀² + 2Δt (γ_v/m + γ_n) < 4 — for the paper's system 0.0158, half the contact limit alone,
       and measured 0.0161 on N = 200 (``benchmarks/stability.py``; dense packings with several
       contacts per disk reach ~10 % lower);
@@ -36,8 +36,8 @@ def stability_limits(scene: Scene) -> dict[str, float]:
         for sb, mb in zip(sp, masses):
             w2 = c["kn"] * (ma + mb) / (ma * mb)
             b = max(sa["drag"] / ma, sb["drag"] / mb) + c["gamma_n"]
-            if b > c["gamma_n"]:
-                lim[f"contact + drag ({sa['name']}-{sb['name']})"] = (-b + math.sqrt(b * b + 4.0 * w2)) / w2
+            if b > 0:  # damping (contact γ_n and drag) with the half-step velocity lowers 2/ω₀
+                lim[f"contact + damping ({sa['name']}-{sb['name']})"] = (-b + math.sqrt(b * b + 4.0 * w2)) / w2
     pl = scene["plate"]
     if pl is not None:
         for s, m in zip(sp, masses):

@@ -141,6 +141,8 @@ class RunWriter:
         link move. A writer killed mid-way leaves the previous checkpoint intact, and the slots are
         overwritten in place, so a long run's file does not grow with every checkpoint.
         """
+        if "checkpoint_tmp" in self.h5:  # left by an older writer
+            del self.h5["checkpoint_tmp"]
         slots = self.h5.require_group("checkpoint_slots")
         link = self.h5.get("checkpoint", getlink=True)
         current = link.path if isinstance(link, h5py.SoftLink) else None

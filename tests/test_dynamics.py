@@ -161,9 +161,9 @@ def test_nan_is_reported_as_non_finite():
 
 
 def test_unstable_dt_refused_with_clear_message():
-    """Δt above dt_safety × the analytic limit (here drag: 2m/γ_v) is refused up front."""
+    """Δt above dt_safety × the analytic limit (here contact with drag, Δt²ω₀² + 2Δt(γ_v/m + γ_n) < 4) is refused."""
     _, scene = lammps_scene("mu1", dt=0.01)
-    with pytest.raises(SceneError, match=r"integration.dt = 0.01: .*stability limit .* drag"):
+    with pytest.raises(SceneError, match=r"integration.dt = 0.01: .*stability limit 0.01584 set by contact \+ damping"):
         Simulation(scene)
 
 
@@ -217,10 +217,11 @@ def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, struct
     assert b.rebuilds == a.rebuilds
 
 
-def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path):
+@pytest.mark.parametrize("structure", ["serial", "parallel"])
+def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, structure):
     """With a re-sort every frame, reruns and a resume still give bit-identical frames."""
     data = {"system": {"n": 150, "phi": 0.8, "seed": 5}, "contact": {"mu": 1.0},
-            "integration": {"resort_every": 1}, "output": {"cycles": 4}}
+            "integration": {"resort_every": 1}, "output": {"cycles": 4}, "engine": {"structure": structure}}
     full = tmp_path / "full.h5"
     sim = Simulation(Scene.from_dict(data))
     tags = sim.state.tag.copy()
