@@ -136,6 +136,10 @@ class Simulation:
             use_drive=int((self._F0 != 0 or self._Fc != 0) and bool(np.any(self._driven))),
             use_plate=int(bool(np.any(self._plate_on))),
         )
+        # plate histories exist only where a plate is used (issue 3: a scene without one pays nothing)
+        want = (st.n, 2) if self.flags["use_plate"] else (0, 2)
+        if st.plate_hist.shape != want:
+            st.plate_hist = np.zeros(want, st.dtype)
         self._method = K.INTEGRATORS[integ["integrator"]]
         structure = sc["engine"]["structure"]
         self.structure = structure if structure != "auto" else ("serial" if sc["engine"]["arch"] == "cpu"
@@ -165,7 +169,9 @@ class Simulation:
     def _host_arrays(self) -> dict:
         st = self.state
         arrs = {k: getattr(st, k).reshape(-1) for k in self._STATE_ARRAYS + self._LIST_ARRAYS}
-        arrs.update(plate_hist=st.plate_hist.reshape(-1), hdtm=self._hdtm, hdti=self._hdti, drag=self._drag,
+        # a scene without a plate keeps no plate history; the kernels (plate work compiled out) get a stub
+        plate_hist = st.plate_hist.reshape(-1) if self.flags["use_plate"] else np.zeros(2, st.dtype)
+        arrs.update(plate_hist=plate_hist, hdtm=self._hdtm, hdti=self._hdti, drag=self._drag,
                     driven=self._driven, plate_on=self._plate_on, new_count=self._new_count,
                     new_j=self._new_j.reshape(-1), new_hist=self._new_hist.reshape(-1),
                     nb_meff=self._nb_meff.reshape(-1),

@@ -149,8 +149,9 @@ class State:
         owner, partner, xi = owner[by_owner], partner[by_owner], xi[by_owner]
         count = np.bincount(owner, minlength=n).astype(np.int32)
         for k in DYNAMIC + STATIC:
-            if k not in ("nb_count", "nb_j", "nb_hist"):
-                setattr(self, k, np.ascontiguousarray(getattr(self, k)[order]))
+            a = getattr(self, k)
+            if k not in ("nb_count", "nb_j", "nb_hist") and len(a) == n:  # (plate_hist may be empty)
+                setattr(self, k, np.ascontiguousarray(a[order]))
         if count.max(initial=0) > self.capacity:
             self.grow_capacity(int(count.max()))
         slot = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
