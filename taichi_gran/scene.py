@@ -277,7 +277,7 @@ class Scene:
     """
 
     def __init__(self, data: dict, source: str = "scene"):
-        self._raw = copy.deepcopy(data) if data is not None else {}
+        self._raw = copy.deepcopy(data) if data is not None else {}  # as written: replace() re-resolves it
         self.data = resolve(data, source)
         self.source = source
 
@@ -314,13 +314,18 @@ class Scene:
         """str: the resolved scene as YAML (what run files store)."""
         return yaml.safe_dump(self.data, sort_keys=False)
 
+    @property
+    def as_written(self) -> dict:
+        """dict: a copy of the scene as given (before defaults), from which variants are resolved."""
+        return copy.deepcopy(self._raw)
+
     def replace(self, **sections) -> "Scene":
         """A copy with some keys changed: ``scene.replace(contact={'mu': 1.0})``.
 
         The change is applied to the scene as written and resolved again, so derived defaults
         follow (k_t = 2/7 k_n stays derived when k_n changes, unless k_t was given).
         """
-        data = copy.deepcopy(self._raw)
+        data = self.as_written
         for sec, vals in sections.items():
             if isinstance(vals, dict) and isinstance(data.get(sec), dict):
                 data[sec].update(vals)

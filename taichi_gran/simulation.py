@@ -144,8 +144,9 @@ class Simulation:
         structure = sc["engine"]["structure"]
         self.structure = structure if structure != "auto" else ("serial" if sc["engine"]["arch"] == "cpu"
                                                                  else "parallel")
-        self._tracer_internal = np.array([int(np.nonzero(st.tag == t)[0][0]) for t in self._tracer_ids],
-                                         dtype=np.int32)
+        internal = np.empty(st.n, np.int32)
+        internal[st.tag] = np.arange(st.n, dtype=np.int32)  # id → internal index
+        self._tracer_internal = internal[self._tracer_ids]
 
     def _alloc_scratch(self):
         st = self.state
@@ -365,8 +366,8 @@ class Simulation:
                         writer.write_checkpoint(st)
                 if bar is not None:
                     bar.update(n / spc)
-            if writer is not None and sc["output"]["checkpoint"]:
-                writer.write_checkpoint(st)
+            if writer is not None and sc["output"]["checkpoint"] and writer.checkpoint_step != st.step:
+                writer.write_checkpoint(st)  # the final state, unless the last frame's checkpoint is it
         except SimulationError as e:
             status = f"failed: {e}"
             raise

@@ -122,6 +122,12 @@ class State:
         nb_hist[:, :k] = self.nb_hist
         self.nb_j, self.nb_hist = nb_j, nb_hist
 
+    def _entries(self):
+        """(owner, slot): index pairs of every used neighbour-list entry, in list order."""
+        owner = np.repeat(np.arange(self.n), self.nb_count)
+        slot = np.arange(len(owner)) - np.repeat(np.cumsum(self.nb_count) - self.nb_count, self.nb_count)
+        return owner, slot
+
     def permute(self, order: np.ndarray, full_list: bool = False) -> None:
         """Renumber the particles: new internal index k holds old particle ``order[k]``.
 
@@ -136,9 +142,7 @@ class State:
         n = self.n
         new_index = np.empty(n, np.int64)
         new_index[order] = np.arange(n)
-        # the list entries, in (old owner, entry) order
-        owner_old = np.repeat(np.arange(n), self.nb_count)
-        slot_old = np.arange(len(owner_old)) - np.repeat(np.cumsum(self.nb_count) - self.nb_count, self.nb_count)
+        owner_old, slot_old = self._entries()
         a = new_index[owner_old]
         b = new_index[self.nb_j[owner_old, slot_old]]
         xi = self.nb_hist[owner_old, slot_old].copy()
@@ -196,19 +200,14 @@ class State:
             parallel structure's full list holds both directions, the j < i copy is skipped) and
             its ξ in that owner's sign convention (del = x_owner − x_partner).
         """
+        owner, slot = self._entries()
+        partner = self.nb_j[owner, slot]
         box = np.array(self.box)
-        pairs, hist = [], []
-        for i in range(self.n):
-            for k in range(self.nb_count[i]):
-                j = self.nb_j[i, k]
-                if j < i:
-                    continue
-                d = self.x[i].astype(np.float64) - self.x[j]
-                d -= box * np.round(d / box)
-                if d @ d < (self.radius[i] + self.radius[j]) ** 2:
-                    pairs.append((self.tag[i], self.tag[j]))
-                    hist.append(self.nb_hist[i, k].astype(np.float64))
-        return np.array(pairs, dtype=np.int64).reshape(-1, 2), np.array(hist).reshape(-1, 2)
+        d = self.x[owner].astype(np.float64) - self.x[partner]
+        d -= box * np.round(d / box)
+        touching = (partner > owner) & (np.sum(d * d, axis=1) < (self.radius[owner] + self.radius[partner]) ** 2)
+        ids = np.stack([self.tag[owner[touching]], self.tag[partner[touching]]], axis=1)
+        return ids.astype(np.int64), self.nb_hist[owner[touching], slot[touching]].astype(np.float64)
 
     # ------------------------------------------------------------------ snapshot / restore
     def snapshot(self) -> dict:

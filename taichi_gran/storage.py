@@ -41,6 +41,7 @@ class RunWriter:
 
         self.path = Path(path)
         self.steps_per_frame = int(steps_per_frame)
+        self.checkpoint_step = None  # step of the last checkpoint this writer wrote
         if append:
             try:
                 self.h5 = h5py.File(self.path, "r+")
@@ -157,6 +158,7 @@ class RunWriter:
             del self.h5["checkpoint"]
         self.h5["checkpoint"] = h5py.SoftLink(target)
         self.h5.flush()
+        self.checkpoint_step = state.step
 
     def close(self, status: str = "complete") -> None:
         """Set the status attribute and close the file."""

@@ -158,9 +158,9 @@ def expand_grid(base: Scene, settings: dict[str, list], seeds: int = 1) -> list[
     ``<base name>__<key>=<value>__...__seed=<seed>`` (sanitised for file names), and
     ``output.file`` set to ``<label>.h5``.
 
-    A contact (or plate) ``kt`` that the base scene derived as 2/7 ``kn`` is derived again
-    from a swept ``kn`` (the resolved base scene no longer knows it was a default; a ``kt``
-    set explicitly to exactly 2/7 ``kn`` is treated the same way).
+    Each point starts from the base scene *as written* (not its resolved form), so defaults
+    that derive from other keys follow the swept values: a ``kt`` the base left to its default
+    is 2/7 of a swept ``kn``.
 
     Args:
         base: the scene every point starts from.
@@ -191,10 +191,11 @@ def expand_grid(base: Scene, settings: dict[str, list], seeds: int = 1) -> list[
     seen_labels: dict[str, int] = {}
     seen_runs: dict[str, str] = {}
     for combo in itertools.product(*(settings[k] for k in keys)):
-        data = copy.deepcopy(base.data)
+        data = base.as_written
+        if "species" not in data:  # species keys address the resolved list
+            data["species"] = copy.deepcopy(base.data["species"])
         for key, value in zip(keys, combo):
             _set_path(data, key, copy.deepcopy(value))
-        _rederive_kt(base.data, data, keys)
         desc = ", ".join(f"{k}={v!r}" for k, v in zip(keys, combo))
         # validate the parameter point once (its seed does not change validity)
         try:
@@ -223,16 +224,6 @@ def expand_grid(base: Scene, settings: dict[str, list], seeds: int = 1) -> list[
             seen_runs[fingerprint] = label
             points.append((label, Scene(d, source=label)))
     return points
-
-
-def _rederive_kt(base: dict, data: dict, keys: list[str]) -> None:
-    """Reset ``kt`` to null (Scene derives 2/7 kn) where kn is swept and the base kt was that default."""
-    for sec in ("contact", "plate"):
-        b = base.get(sec)
-        if b is None or f"{sec}.kn" not in keys or f"{sec}.kt" in keys:
-            continue
-        if b["kt"] == 2.0 / 7.0 * b["kn"]:
-            data[sec]["kt"] = None
 
 
 def _parameters(label_scene: Scene, keys: Iterable[str]) -> dict[str, Any]:

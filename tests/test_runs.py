@@ -166,18 +166,22 @@ def test_cli_bad_files_give_one_line_errors(tmp_path, argv, message):
     assert message in p.stderr and "Traceback" not in p.stderr
 
 
-def test_checkpoints_do_not_grow_the_file(tmp_path):
-    """Checkpointing every frame for 20 frames costs about two checkpoints of space (two slots
-    overwritten in place), not twenty."""
-    sizes = {}
-    for every in (None, 1):
-        out = tmp_path / f"cp{every}.h5"
-        output = dict(SMALL["output"], checkpoint=every is not None, checkpoint_every=every or 1, tracers=[])
-        sim = Simulation(Scene.from_dict(dict(SMALL, output=output)))
-        sim.run(cycles=20, out=out)
-        sizes[every] = out.stat().st_size
-    one = sum(a.nbytes for a in sim.state.snapshot().values() if hasattr(a, "nbytes"))
-    one += sim.state.tag.nbytes + sim.state.species.nbytes + sim.state.radius.nbytes + sim.state.mass.nbytes
-    assert sizes[1] - sizes[None] < 3 * one + 64 * 1024  # + metadata of the two slot groups
-    with h5py.File(tmp_path / "cp1.h5") as h:
-        assert h["checkpoint"].attrs["step"] == 20000 and h["checkpoint"].attrs["complete"] == 1
+def test_checkpoint_survives_a_writer_killed_mid_checkpoint(tmp_path):
+    """Checkpoints alternate between two slots behind a soft link. Killed while relinking (no
+    /checkpoint), resume takes the newest complete slot; killed while writing a slot (marked
+    incomplete), it takes the other one, and continuing from there reproduces the frames bit for bit."""
+    out = tmp_path / "cp.h5"
+    scene = Scene.from_dict(dict(SMALL, output=dict(SMALL["output"], checkpoint_every=1, tracers=[])))
+    Simulation(scene).run(cycles=3, out=out)
+    with h5py.File(out, "r+") as h:
+        steps = {name: int(g.attrs["step"]) for name, g in h["checkpoint_slots"].items()}
+        assert sorted(steps.values()) == [2000, 3000]
+        del h["checkpoint"]  # killed between unlinking and relinking
+    assert Simulation.from_checkpoint(out).state.step == 3000
+    with h5py.File(out, "r+") as h:
+        newest = max(steps, key=steps.get)
+        h[f"checkpoint_slots/{newest}"].attrs["complete"] = 0  # killed while writing that slot
+    sim = Simulation.from_checkpoint(out)
+    assert sim.state.step == 2000
+    sim.advance(1000)
+    np.testing.assert_array_equal(sim.state.unwrapped_positions(), frames(out)["position"][3])

@@ -73,3 +73,10 @@ def test_shipped_scenes_are_valid():
     assert scenes
     for path in scenes:
         Scene.from_yaml(path)
+
+
+def test_replace_re_derives_defaults_but_keeps_given_values():
+    """kt left to its default follows a changed kn (2/7 kn); a kt given explicitly stays."""
+    assert Scene.from_dict({}).replace(contact={"kn": 2000.0})["contact"]["kt"] == pytest.approx(2 / 7 * 2000.0)
+    given = Scene.from_dict({"contact": {"kt": 100.0}})
+    assert given.replace(contact={"kn": 2000.0})["contact"]["kt"] == 100.0
