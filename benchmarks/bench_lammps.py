@@ -15,7 +15,8 @@ viscous + addforce + enforce2d; taichi_gran's default velocity-Verlet, which mat
    Timed figure: LAMMPS "Loop time" of the run; taichi_gran: perf_counter around the
    ``advance`` calls after a 1-step warm-up (JIT) call, in chunks of one driving period as
    ``Simulation.run`` does (row "1 launch": a single ``advance(steps)`` call).
-   Configurations: taichi_gran engine.threads 1 and 2; LAMMPS serial, ``-sf omp -pk omp 2``,
+   Configurations: taichi_gran engine.threads 1 and 2, engine.structure split (one system on
+   both cores) and parallel; LAMMPS serial, ``-sf omp -pk omp 2``,
    ``mpiexec -np 2``; and the sweep shape: 2 processes side by side (each one serial system),
    throughput = 2 × steps / (the slower one's timed figure), in system-steps/s.
 3. N-scaling: taichi_gran (and LAMMPS serial) at N = 2500, 10,000, 40,000 (same φ; fewer steps
@@ -207,7 +208,11 @@ def main_bench(args):
             ("taichi_gran, 1 thread, one advance() launch", "tg1L", lambda: run_taichi(data, args.steps, 1, chunk=0)),
             ("taichi_gran, engine.threads 2", "tg2", lambda: run_taichi(data, args.steps, 2)),
         ]
-        if C.engine_has("structure"):  # the one-launch-per-step parallel structure, on 2 threads
+        if C.engine_has("structure"):
+            # one system on both cores: the split structure (spin barriers, many steps per launch) and the
+            # one-launch-per-step parallel structure
+            configs.append(("taichi_gran, engine.structure split, threads 2", "tg2S",
+                            lambda: run_taichi(data, args.steps, 2, scene={"structure": "split"})))
             configs.append(("taichi_gran, engine.structure parallel, threads 2", "tg2P",
                             lambda: run_taichi(data, args.steps, 2, scene={"structure": "parallel"})))
         if have_lmp:
@@ -273,10 +278,10 @@ def main_bench(args):
         targets = {}
         if have_lmp:
             tg = med["tg1"]
+            best1 = max(tg, med["tg2"], med.get("tg2S", 0.0))  # the fastest way to run one system
             targets = {
-                "one system >= 1.5x LAMMPS serial": (tg / lmp_serial, tg / lmp_serial >= 1.5),
-                "one system >= 1.0x LAMMPS best 2-core": (max(tg, med["tg2"]) / lmp_best2,
-                                                          max(tg, med["tg2"]) / lmp_best2 >= 1.0),
+                "one system >= 1.5x LAMMPS serial": (best1 / lmp_serial, best1 / lmp_serial >= 1.5),
+                "one system >= 1.0x LAMMPS best 2-core": (best1 / lmp_best2, best1 / lmp_best2 >= 1.0),
                 "sweep >= 2x LAMMPS 2-at-a-time": (med["sweep_tg"] / med["sweep_lmp"],
                                                    med["sweep_tg"] / med["sweep_lmp"] >= 2.0),
             }

@@ -45,16 +45,21 @@ nd = ti.types.ndarray()
 def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(),
                 radius: ti.template(), mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(),
                 nb_hist: ti.template(), nb_meff: ti.template(), params: ti.template(), stats: ti.template(),
-                n: ti.i32, cap: ti.i32, step: ti.i64, update_history: ti.template(), friction: ti.template()):
-    """Accumulate all pair forces and torques (serial half list, Newton's third law).
+                sb: ti.i32, lo: ti.i32, hi: ti.i32, cap: ti.i32, step: ti.i64, update_history: ti.template(),
+                friction: ti.template(), spill: ti.template(), g: ti.template(), g_tq: ti.template(), gbase):
+    """Accumulate the pair forces and torques of the owners lo ≤ i < hi (half list, Newton's third law).
 
     The force on the owner i is summed in registers and stored once; partners j receive
     theirs as the loop meets them. Serial, so the summation order is fixed: deterministic.
+    With ``spill`` (static; the split structure, :mod:`taichi_gran.integrate_split`) the
+    reactions on partners j ≥ hi, which another thread owns, go to this thread's own
+    buffers ``g``/``g_tq`` at offset ``gbase`` instead of ``f``/``tq``. Errors are recorded
+    in ``stats`` at the slots ``sb`` + ST_*.
     """
     lx, ly, dt = params[P_LX], params[P_LY], params[P_DT]
     kn, kt, gn, gt, mu = params[P_KN], params[P_KT], params[P_GN], params[P_GT], params[P_MU]
     max_ovl = params[P_MAXOVL]
-    for i in range(n):
+    for i in range(lo, hi):
         xi = vec2(x[2 * i], x[2 * i + 1])
         vi = vec2(v[2 * i], v[2 * i + 1])
         wi = w[i]
@@ -73,20 +78,33 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
                 F, tor3, hist = pair_force(d, rsq, vi, vec2(v[2 * j], v[2 * j + 1]), wi, w[j], ri, rj, nb_meff[e],
                                            hist, kn, kt, gn, gt, mu, dt, update_history, friction)
                 fi += F
-                f[2 * j] -= F[0]
-                f[2 * j + 1] -= F[1]
+                if ti.static(spill):
+                    if j >= hi:
+                        g[2 * (gbase + j)] = g[2 * (gbase + j)] - F[0]
+                        g[2 * (gbase + j) + 1] = g[2 * (gbase + j) + 1] - F[1]
+                        if ti.static(friction):
+                            g_tq[gbase + j] = g_tq[gbase + j] - (rj * tor3)
+                    else:
+                        f[2 * j] = f[2 * j] - F[0]
+                        f[2 * j + 1] = f[2 * j + 1] - F[1]
+                        if ti.static(friction):
+                            tq[j] = tq[j] - (rj * tor3)
+                else:
+                    f[2 * j] = f[2 * j] - F[0]
+                    f[2 * j + 1] = f[2 * j + 1] - F[1]
+                    if ti.static(friction):
+                        tq[j] = tq[j] - (rj * tor3)
                 if ti.static(friction):
                     ti_acc -= ri * tor3
-                    tq[j] -= rj * tor3
                     nb_hist[2 * e] = hist[0]
                     nb_hist[2 * e + 1] = hist[1]
                 # overlap δ > max_ovl·min(R): r < radsum − max_ovl·min(R), tested without a sqrt
                 lim = radsum - max_ovl * ti.min(ri, rj)
                 if rsq < lim * lim:
-                    if stats[ST_ERROR] == ERR_NONE:
-                        stats[ST_ERROR] = ERR_OVERLAP
-                        stats[ST_ERR_STEP] = step
-                        stats[ST_ERR_PARTICLE] = i
+                    if stats[sb + ST_ERROR] == ERR_NONE:
+                        stats[sb + ST_ERROR] = ERR_OVERLAP
+                        stats[sb + ST_ERR_STEP] = step
+                        stats[sb + ST_ERR_PARTICLE] = i
             elif ti.static(friction):
                 nb_hist[2 * e] = 0.0  # LAMMPS: history of a non-touching pair is zeroed
                 nb_hist[2 * e + 1] = 0.0
@@ -103,20 +121,20 @@ def external_force_on(i, v: ti.template(), f: ti.template(), mass: ti.template()
                       use_drive: ti.template(), use_plate: ti.template()):
     """Add drag −γ_v v, plate friction and the drive ``fy`` to particle i, in LAMMPS's fix order."""
     if ti.static(use_drag):
-        f[2 * i] -= drag[i] * v[2 * i]
-        f[2 * i + 1] -= drag[i] * v[2 * i + 1]
+        f[2 * i] = f[2 * i] - (drag[i] * v[2 * i])
+        f[2 * i + 1] = f[2 * i + 1] - (drag[i] * v[2 * i + 1])
     if ti.static(use_plate):
         if plate_on[i]:
             fs, h = plate_force(vec2(v[2 * i], v[2 * i + 1]), mass[i], vec2(plate_hist[2 * i], plate_hist[2 * i + 1]),
                                 params[P_PKT], params[P_PGT], params[P_PMU], params[P_PG], params[P_DT],
                                 update_history)
-            f[2 * i] += fs[0]
-            f[2 * i + 1] += fs[1]
+            f[2 * i] = f[2 * i] + fs[0]
+            f[2 * i + 1] = f[2 * i + 1] + fs[1]
             plate_hist[2 * i] = h[0]
             plate_hist[2 * i + 1] = h[1]
     if ti.static(use_drive):
         if driven[i]:
-            f[2 * i + 1] += fy
+            f[2 * i + 1] = f[2 * i + 1] + fy
 
 
 @ti.func
@@ -131,15 +149,15 @@ def kick_drift(i, x: ti.template(), x_ref: ti.template(), v: ti.template(), w: t
     """
     kick = 1.0 if ti.static(method == VELOCITY_VERLET) else 2.0
     if ti.static(method == EXPLICIT_EULER):
-        x[2 * i] += dt * v[2 * i]
-        x[2 * i + 1] += dt * v[2 * i + 1]
-    v[2 * i] += kick * hdtm[i] * f[2 * i]
-    v[2 * i + 1] += kick * hdtm[i] * f[2 * i + 1]
+        x[2 * i] = x[2 * i] + (dt * v[2 * i])
+        x[2 * i + 1] = x[2 * i + 1] + (dt * v[2 * i + 1])
+    v[2 * i] = v[2 * i] + (kick * hdtm[i] * f[2 * i])
+    v[2 * i + 1] = v[2 * i + 1] + (kick * hdtm[i] * f[2 * i + 1])
     if ti.static(method != EXPLICIT_EULER):
-        x[2 * i] += dt * v[2 * i]
-        x[2 * i + 1] += dt * v[2 * i + 1]
+        x[2 * i] = x[2 * i] + (dt * v[2 * i])
+        x[2 * i + 1] = x[2 * i + 1] + (dt * v[2 * i + 1])
     if ti.static(friction):
-        w[i] += kick * hdti[i] * tq[i]
+        w[i] = w[i] + (kick * hdti[i] * tq[i])
         tq[i] = 0.0
     f[2 * i] = 0.0
     f[2 * i + 1] = 0.0
@@ -153,25 +171,26 @@ def second_kick(i, v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.
                 hdti: ti.template(), friction: ti.template(), method: ti.template()):
     """Second half kick of particle i (velocity-Verlet only). Returns its squared speed."""
     if ti.static(method == VELOCITY_VERLET):
-        v[2 * i] += hdtm[i] * f[2 * i]
-        v[2 * i + 1] += hdtm[i] * f[2 * i + 1]
+        v[2 * i] = v[2 * i] + (hdtm[i] * f[2 * i])
+        v[2 * i + 1] = v[2 * i + 1] + (hdtm[i] * f[2 * i + 1])
         if ti.static(friction):
-            w[i] += hdti[i] * tq[i]
+            w[i] = w[i] + (hdti[i] * tq[i])
     return v[2 * i] * v[2 * i] + v[2 * i + 1] * v[2 * i + 1]
 
 
 @ti.func
 def store_tracers(x: ti.template(), image: ti.template(), v: ti.template(), tracer_ids: ti.template(),
-                  tracer_buf: ti.template(), params: ti.template(), s):
-    """Store unwrapped x, y, v_x, v_y of the tracer particles as sample ``s`` of the chunk."""
+                  tracer_buf: ti.template(), params: ti.template(), s, lo, hi):
+    """Store unwrapped x, y, v_x, v_y of the tracer particles lo ≤ i < hi as sample ``s`` of the chunk."""
     nt = tracer_ids.shape[0]
     for q in range(nt):
         i = tracer_ids[q]
-        b = 4 * (s * nt + q)
-        tracer_buf[b] = x[2 * i] + image[2 * i] * params[P_LX]
-        tracer_buf[b + 1] = x[2 * i + 1] + image[2 * i + 1] * params[P_LY]
-        tracer_buf[b + 2] = v[2 * i]
-        tracer_buf[b + 3] = v[2 * i + 1]
+        if lo <= i and i < hi:
+            b = 4 * (s * nt + q)
+            tracer_buf[b] = x[2 * i] + image[2 * i] * params[P_LX]
+            tracer_buf[b + 1] = x[2 * i + 1] + image[2 * i + 1] * params[P_LY]
+            tracer_buf[b + 2] = v[2 * i]
+            tracer_buf[b + 3] = v[2 * i + 1]
 
 
 @ti.func
@@ -199,13 +218,13 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
             stats[ST_ERROR] = ERR_OVERFLOW
             stats[ST_NEEDED] = needed
         else:
-            stats[ST_REBUILDS] += 1
+            stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
             for i in range(n):
                 f[2 * i] = 0.0
                 f[2 * i + 1] = 0.0
                 tq[i] = 0.0
-            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, stats, n, cap, step0, 0,
-                        friction)
+            pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, stats, 0, 0, n, cap, step0, 0,
+                        friction, 0, f, tq, 0)
             fy = drive_force(ti.cast(step0, ti.f64) * dt64, F0, omega, Fc)
             for i in range(n):
                 external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 0,
@@ -252,12 +271,12 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
                 stats[ST_ERR_STEP] = step
                 overflow = 1
             else:
-                stats[ST_REBUILDS] += 1
+                stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
         if overflow:
             break
         # 3. pair forces at (x_{n+1}, v_{n+1/2}, ω_{n+1/2})
-        pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, stats, n, cap, step, 1,
-                    friction)
+        pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, stats, 0, 0, n, cap, step, 1,
+                    friction, 0, f, tq, 0)
         # 4.–5. external forces and the second half kick in one pass; catch a blow-up where it shows
         fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
         for i in range(n):
@@ -270,7 +289,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
                     stats[ST_ERR_STEP] = step
                     stats[ST_ERR_PARTICLE] = i
         if ti.static(use_tracers):
-            store_tracers(x, image, v, tracer_ids, tracer_buf, params, s)
+            store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, 0, n)
         stats[ST_STEPS] = s + 1
         if stats[ST_ERROR] != ERR_NONE:
             break

@@ -185,4 +185,4 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
 @ti.kernel
 def record_tracers(x: nd, image: nd, v: nd, tracer_ids: nd, tracer_buf: nd, params: nd, s: ti.i32):
     """Store the tracers of step ``s`` of the chunk (one small launch per step)."""
-    store_tracers(x, image, v, tracer_ids, tracer_buf, params, s)
+    store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, 0, x.shape[0] // 2)

@@ -55,11 +55,11 @@ def wrap_particle(i, x: ti.template(), image: ti.template(), lx, ly):
     for a in ti.static(range(2)):
         side = lx if a == 0 else ly
         if x[2 * i + a] < 0.0:
-            x[2 * i + a] += side
-            image[2 * i + a] -= 1
+            x[2 * i + a] = x[2 * i + a] + side
+            image[2 * i + a] = image[2 * i + a] - 1
         if x[2 * i + a] >= side:  # also x in (−ulp, 0), which the line above rounds onto L
-            x[2 * i + a] -= side
-            image[2 * i + a] += 1
+            x[2 * i + a] = x[2 * i + a] - side
+            image[2 * i + a] = image[2 * i + a] + 1
 
 
 @ti.func
@@ -95,15 +95,15 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
         cy = ti.max(0, ti.min(ti.cast(x[2 * i + 1] / ly * ncy, ti.i32), ncy - 1))
         c = cy * ncx + cx
         cell_of[i] = c
-        cell_start[c + 1] += 1
+        cell_start[c + 1] = cell_start[c + 1] + 1
     for c in range(ncell):
-        cell_start[c + 1] += cell_start[c]
+        cell_start[c + 1] = cell_start[c + 1] + cell_start[c]
     for c in range(ncell):
         cell_cursor[c] = cell_start[c]
     for i in range(n):
         c = cell_of[i]
         cell_items[cell_cursor[c]] = i
-        cell_cursor[c] += 1
+        cell_cursor[c] = cell_cursor[c] + 1
     # Neighbour search over the 3×3 block of cells (fewer when a side has < 3 cells).
     needed = 0
     spanx = ti.min(3, ncx)

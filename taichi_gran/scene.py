@@ -100,8 +100,9 @@ INTEGRATION = {
 ENGINE = {
     "arch": Key(str, "cpu", lambda s: s in ("cpu", "gpu"), "'cpu' or 'gpu'"),
     "threads": Key(int, None, _pos, "a positive integer or null", nullable=True),
-    "structure": Key(str, "auto", lambda s: s in ("auto", "serial", "parallel"),
-                     "'auto' (serial on cpu, parallel on gpu), 'serial' (many steps per launch, half list) "
+    "structure": Key(str, "auto", lambda s: s in ("auto", "serial", "split", "parallel"),
+                     "'auto' (serial on cpu, parallel on gpu), 'serial' (one thread, many steps per launch, "
+                     "half list), 'split' (cpu: one system on engine.threads threads, many steps per launch) "
                      "or 'parallel' (one launch per step, full list)"),
 }
 INITIAL = {
@@ -248,6 +249,13 @@ def _cross_checks(s: dict, errors: list[str]) -> None:
             errors.append(f"species fractions = {fr}: must add up to 1")
     elif not s["initial"]["path"]:
         errors.append(f"initial.path = null: required when initial.source is '{s['initial']['source']}'")
+    eng = s["engine"]
+    if eng["structure"] == "split":
+        if eng["arch"] != "cpu":
+            errors.append(f"engine.structure = 'split': runs on the cpu only (engine.arch = '{eng['arch']}')")
+        elif eng["threads"] == 1:
+            errors.append("engine.structure = 'split': needs engine.threads >= 2 or null (all cores), got 1; "
+                          "use 'serial' for one thread")
     if s["contact"]["kt"] is None:
         s["contact"]["kt"] = 2.0 / 7.0 * s["contact"]["kn"]
     if s["plate"] is not None and s["plate"]["kt"] is None:

@@ -22,8 +22,10 @@ step kernels of :mod:`taichi_gran.integrate`. The time loop of :meth:`Simulation
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +33,7 @@ import yaml
 
 from . import integrate as K
 from . import integrate_parallel as P
+from . import integrate_split as S
 from ._taichi import ensure_init
 from .initial import check_box, initial_state
 from .neighbours import grid_shape
@@ -144,9 +147,55 @@ class Simulation:
         structure = sc["engine"]["structure"]
         self.structure = structure if structure != "auto" else ("serial" if sc["engine"]["arch"] == "cpu"
                                                                  else "parallel")
+        if self.structure == "split" and getattr(self, "_split_failed", False):
+            self.structure = "serial"
+        if self.structure == "split":
+            self._prepare_split()
         internal = np.empty(st.n, np.int32)
         internal[st.tag] = np.arange(st.n, dtype=np.int32)  # id → internal index
         self._tracer_internal = internal[self._tracer_ids]
+
+    def _prepare_split(self):
+        eng = self.scene["engine"]  # (the scene checked arch and threads)
+        parts = eng["threads"] if eng["threads"] is not None else (os.cpu_count() or 1)
+        if parts < 2:
+            raise SceneError("engine.structure = 'split': this machine has one CPU thread; use 'serial'")
+        n = self.state.n
+        self._parts = int(parts)
+        self._spill = np.zeros(2 * parts * n, self.state.dtype)
+        self._spill_tq = np.zeros(parts * n, self.state.dtype)
+        self._bounds = np.zeros(parts + 1, np.int32)
+        self._sync = np.zeros(S.SYNC_FLAGS + parts, np.int32)
+        self._pstats = np.zeros(parts * S.N_STATS, np.int64)
+
+    def _advance_split(self, a, nsteps, tr_ids, buf, use_tr) -> bool:
+        """One split launch; merges the threads' stats into ``_stats``. False if a barrier timed out."""
+        st, f = self.state, self.flags
+        self._sync[:] = 0
+        self._pstats[:] = 0
+        S.advance_split(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
+                        a["plate_hist"], *self._list_args(a), self._spill, self._spill_tq, self._bounds,
+                        self._sync, self._pstats, tr_ids, buf.reshape(-1), a["params"], st.capacity,
+                        self._parts, self.SPIN_LIMIT, st.step, int(nsteps), self.dt, self._F0, self._omega,
+                        self._Fc, self._ncx, self._ncy, f["friction"], f["use_drag"], f["use_drive"],
+                        f["use_plate"], use_tr, self._method)
+        if self._sync[S.SYNC_ABORT]:
+            return False
+        ps = self._pstats.reshape(self._parts, S.N_STATS)
+        self._stats[K.ST_STEPS] = ps[0, K.ST_STEPS]
+        self._stats[K.ST_REBUILDS] = ps[0, K.ST_REBUILDS]
+        codes = ps[:, K.ST_ERROR]
+        if np.any(codes != K.ERR_NONE):
+            # as the serial order would find it: an overlap (pair loop) before a blow-up (second kick),
+            # then the lowest particle range
+            first = int(np.argmax(codes == K.ERR_OVERLAP)) if np.any(codes == K.ERR_OVERLAP) else \
+                int(np.argmax(codes != K.ERR_NONE))
+            for slot in (K.ST_ERROR, K.ST_ERR_STEP, K.ST_ERR_PARTICLE, K.ST_NEEDED):
+                self._stats[slot] = ps[first, slot]
+        return True
+
+    # a barrier that waits this many spins (seconds) gives up; the chunk then reruns serially
+    SPIN_LIMIT = 100_000_000
 
     def _alloc_scratch(self):
         st = self.state
@@ -268,7 +317,17 @@ class Simulation:
             self._reset_stats()
             t0 = time.perf_counter()
             a = self._to_device()
-            if self.structure == "parallel":
+            if self.structure == "split" and not self._advance_split(a, nsteps, tr_ids, buf, use_tr):
+                st.restore(snap)
+                warnings.warn("engine.structure 'split': the threads did not all start (or the machine is "
+                              "oversubscribed); this simulation continues on the serial structure",
+                              RuntimeWarning, stacklevel=2)
+                self.structure = "serial"
+                self._split_failed = True
+                continue
+            if self.structure == "split":
+                pass
+            elif self.structure == "parallel":
                 for s in range(int(nsteps)):
                     self._step_parallel(a, st.step + s + 1, 0)
                     if use_tr:

@@ -2,6 +2,7 @@
 under the skin and the history-table capacity, LAMMPS agreement, and failure handling."""
 import json
 import math
+import os
 from pathlib import Path
 
 import h5py
@@ -12,6 +13,8 @@ from conftest import make_scene, make_sim
 from taichi_gran import Scene, SceneError, Simulation, SimulationError
 
 LAMMPS = Path(__file__).parent / "data" / "lammps"
+# the split structure runs one system on every CPU thread (the test session's Taichi default)
+SPLIT = pytest.param("split", marks=pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads"))
 
 
 def lammps_scene(case, **integration):
@@ -25,17 +28,19 @@ def lammps_scene(case, **integration):
         "initial": {"source": "lammps", "path": str(LAMMPS / "initial_n200.data"), "velocity": "keep"}})
 
 
+@pytest.mark.parametrize("structure", ["serial", SPLIT])
 @pytest.mark.parametrize("case", ["mu1", "mu1_gt", "mu0"])
-def test_agrees_with_lammps_over_2000_steps(case):
+def test_agrees_with_lammps_over_2000_steps(case, structure):
     """N = 200, φ = 0.80, the same data file in both engines (LAMMPS 22 Jul 2025, serial):
     positions agree to ≤ 1e-11 (issue 2 asks 1e-8), velocities to 1e-10 and spins to 1e-9 at every
-    dump over 2000 steps. Measured: |Δx| ≤ 1.2e-12, |Δv| ≤ 2.3e-11, |Δω| ≤ 5.6e-11 (μ = 0.5, γ_t = 2;
-    ~10× smaller for the others) — round-off from a different summation order, amplified by
-    the dense frictional packing; a wrong operation anywhere in the law shows at ≥ 1e-10 within
-    100 steps."""
+    dump over 2000 steps. Measured: |Δx| ≤ 1.2e-12, |Δv| ≤ 2.4e-11, |Δω| ≤ 7.0e-11 (μ = 0.5, γ_t = 2;
+    ~10× smaller for the others), on one thread and split over two alike — round-off from a
+    different summation order, amplified by the dense frictional packing; a wrong operation
+    anywhere in the law shows at ≥ 1e-10 within 100 steps."""
     meta, scene = lammps_scene(case)
     ref = np.load(LAMMPS / f"ref_{case}.npz")
-    sim = Simulation(scene)
+    sim = Simulation(scene.replace(engine={"structure": structure}))
+    assert sim.structure == structure
     for k, step in enumerate(ref["step"]):
         if step > 0:
             sim.advance(int(step - sim.state.step))
@@ -60,10 +65,12 @@ def test_results_unchanged_when_skin_changes():
     assert finals[0][1] > finals[1][1] > finals[2][1]  # the skin did change the rebuild count
 
 
-def test_history_table_grows_instead_of_dropping_contacts():
+@pytest.mark.parametrize("structure", ["serial", SPLIT])
+def test_history_table_grows_instead_of_dropping_contacts(structure):
     """A table of capacity 1 overflows at once; the run grows it and reruns the chunk, giving
     exactly the trajectory of a large-enough table."""
     _, scene = lammps_scene("mu1")
+    scene = scene.replace(engine={"structure": structure})
     ref = Simulation(scene)
     ref.advance(500)
     small = Simulation(scene.replace(integration={"neighbor_capacity": 1}))
@@ -135,11 +142,13 @@ def test_single_driven_disk_with_drag_matches_steady_state():
     np.testing.assert_allclose(err_continuum[0] / err_continuum[1], 2.0, rtol=0.1)
 
 
-def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path):
+@pytest.mark.parametrize("structure", ["serial", SPLIT])
+def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path, structure):
     """Δt far beyond 2/ω₀ (allowed explicitly) blows up; the error names step and particle,
     the file says failed and keeps every frame written before."""
     meta, scene = lammps_scene("mu0", dt=0.05, allow_unstable_dt=True)
-    scene = scene.replace(drive={"F0": 50.0, "omega": 2 * math.pi / 0.5})  # 10 steps per cycle
+    scene = scene.replace(drive={"F0": 50.0, "omega": 2 * math.pi / 0.5},  # 10 steps per cycle
+                          engine={"structure": structure})
     sim = Simulation(scene)
     out = tmp_path / "blow.h5"
     with pytest.raises(SimulationError, match=r"step \d+: .* particle id \d+") as info:
@@ -185,7 +194,7 @@ def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically():
         assert np.array_equal(runs[0][key], runs[1][key]), key
 
 
-@pytest.mark.parametrize("structure", ["serial", "parallel"])
+@pytest.mark.parametrize("structure", ["serial", SPLIT, "parallel"])
 def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, structure):
     """State.permute (used by the periodic spatial re-sort) with a random order mid-run, for the
     half list and the full list: the same touching pairs with the same history (sign follows the
@@ -217,7 +226,7 @@ def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, struct
     assert b.rebuilds == a.rebuilds
 
 
-@pytest.mark.parametrize("structure", ["serial", "parallel"])
+@pytest.mark.parametrize("structure", ["serial", SPLIT, "parallel"])
 def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, structure):
     """With a re-sort every frame, reruns and a resume still give bit-identical frames."""
     data = {"system": {"n": 150, "phi": 0.8, "seed": 5}, "contact": {"mu": 1.0},
@@ -232,3 +241,34 @@ def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, 
     Simulation.from_checkpoint(part).run(cycles=2, out=part, append=True)
     with h5py.File(full) as f, h5py.File(part) as p:
         assert np.array_equal(f["particles/all/position/value"][...], p["particles/all/position/value"][...])
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads")
+def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_path, monkeypatch):
+    """The split structure (one system on all threads, spin barriers): reruns are bit-identical,
+    tracer samples agree with the serial structure to round-off, and a barrier that times out
+    (here: at once) reruns the chunk on the serial structure with a warning, bit-identically."""
+    data = {"system": {"n": 150, "phi": 0.8, "seed": 3}, "contact": {"mu": 1.0},
+            "output": {"cycles": 2, "tracers": [0, 7, 149]}}
+    files = {}
+    for name, structure in (("serial", "serial"), ("split_a", "split"), ("split_b", "split")):
+        files[name] = tmp_path / f"{name}.h5"
+        Simulation(Scene.from_dict({**data, "engine": {"structure": structure}})).run(out=files[name])
+
+    def read(name):
+        with h5py.File(files[name]) as h:
+            return h["particles/all/position/value"][...], h["observables/tracers/position"][...]
+
+    (xa, ta), (xb, tb), (xs, ts) = read("split_a"), read("split_b"), read("serial")
+    assert np.array_equal(xa, xb) and np.array_equal(ta, tb)
+    np.testing.assert_allclose(ta, ts, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(xa, xs, rtol=0, atol=1e-10)
+    assert ts.shape[0] == 2 * 1000  # one sample per step
+
+    monkeypatch.setattr(Simulation, "SPIN_LIMIT", 0)
+    sim = Simulation(Scene.from_dict({**data, "engine": {"structure": "split"}}))
+    with pytest.warns(RuntimeWarning, match="continues on the serial structure"):
+        sim.run(out=tmp_path / "fallback.h5")
+    assert sim.structure == "serial"
+    with h5py.File(tmp_path / "fallback.h5") as h:
+        assert np.array_equal(h["particles/all/position/value"][...], xs)

@@ -32,6 +32,9 @@ def errors_of(data):
     ({"drive": {"omega": 1.0}}, "must be an integer number of time steps"),
     ({"initial": {"source": "lammps"}}, "initial.path = null: required"),
     ({"output": {"tracers": [-1]}}, "output.tracers = [-1]: allowed is a list of particle ids"),
+    ({"engine": {"structure": "split", "threads": 1}}, "engine.structure = 'split': needs engine.threads >= 2"),
+    ({"engine": {"structure": "split", "arch": "gpu"}}, "engine.structure = 'split': runs on the cpu only"),
+    ({"engine": {"structure": "omp"}}, "engine.structure = 'omp': allowed is 'auto'"),
 ])
 def test_bad_values_give_one_clear_message(data, expected):
     assert expected in errors_of(data)

@@ -1,0 +1,204 @@
+"""The split step structure: one system on P CPU threads, many steps per launch.
+
+The serial structure (:mod:`taichi_gran.integrate`) keeps one core busy. Here the
+particles (spatially sorted) are cut into P contiguous ranges of about equal work, one
+per thread, and every thread runs the whole chunk of steps over its own range inside a
+single kernel launch. The threads meet at spin barriers (a shared counter; a few hundred
+ns each, against a Taichi launch's tens of µs), four per step:
+
+1. kick and drift of the own particles; each flags whether one moved > skin/2    | barrier
+2. if any flagged: thread 0 rebuilds the whole list and re-cuts the ranges      | barrier
+3. pair forces of the own owners (half list, j > i). A reaction on a partner j
+   of a later range goes to this thread's spill buffer g_p instead of f          | barrier
+4. each thread adds the spill buffers of the earlier threads to its particles
+   (in thread order), then drag, plate, drive, second kick, error checks           | barrier
+
+No float atomics and a fixed summation order for every particle, so a run is
+bit-identical from run to run for the same P. It differs from the serial structure in
+round-off only (the spilled reactions are summed separately), so P is part of what
+determines the bits, as is the thread count in LAMMPS.
+
+A barrier that waits longer than ``spin_limit`` iterations (seconds: Taichi's thread pool
+did not start all P threads, or the machine is oversubscribed) aborts the launch; the
+caller restores the chunk and falls back to the serial structure, so a run never hangs.
+
+Taichi's CPU thread pool ran a parallel loop of fewer than ~1,000 iterations on one
+thread in our measurements, so the P threads are the P blocks of a loop of P·BLOCK
+iterations with ``block_dim = BLOCK``; only the first iteration of each block works.
+"""
+
+import taichi as ti
+
+from .integrate import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_SPEED, P_DT, P_LX, P_LY, P_SKIN, P_VMAX,
+                        ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_NEEDED, ST_REBUILDS, ST_STEPS, drive_force,
+                        external_force_on, kick_drift, pair_forces, second_kick, store_tracers)
+from .neighbours import build_half_list
+
+BLOCK = 1024
+N_STATS = 8  # per-thread stats slots (the serial kernels' ST_* layout)
+# sync[] slots: barrier counter, abort flag, then one rebuild flag per thread
+SYNC_COUNT, SYNC_ABORT, SYNC_FLAGS = 0, 1, 2
+
+nd = ti.types.ndarray()
+
+
+@ti.func
+def barrier(sync: ti.template(), target, spin_limit: ti.i64) -> ti.i32:
+    """Wait until all P threads have arrived (the counter reaches ``target``); 1 if aborted.
+
+    The atomic add is a full memory barrier on x86 and keeps the compiler from moving the
+    plain loads and stores of the step across it.
+    """
+    ti.atomic_add(sync[SYNC_COUNT], 1)
+    spins = ti.i64(0)
+    while ti.atomic_add(sync[SYNC_COUNT], 0) < target and ti.atomic_add(sync[SYNC_ABORT], 0) == 0:
+        spins += 1
+        if spins > spin_limit:
+            ti.atomic_max(sync[SYNC_ABORT], 1)
+    return ti.atomic_add(sync[SYNC_ABORT], 0)
+
+
+@ti.func
+def cut_ranges(nb_count: ti.template(), bounds: ti.template(), n: ti.i32, parts: ti.i32):
+    """Cut 0..n into ``parts`` contiguous ranges of about equal work (list entries + particles).
+
+    A deterministic function of the list, so a resumed run cuts where the original did.
+    """
+    total = ti.i64(0)
+    for i in range(n):
+        total += nb_count[i] + 2  # ~2 entries' worth of per-particle work (kicks, drag, checks)
+    bounds[0] = 0
+    p = 1
+    acc = ti.i64(0)
+    for i in range(n):
+        while p < parts and acc * parts >= p * total:
+            bounds[p] = i
+            p += 1
+        acc += nb_count[i] + 2
+    while p < parts:
+        bounds[p] = n
+        p += 1
+    bounds[parts] = n
+
+
+@ti.kernel
+def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
+                  hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
+                  nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
+                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
+                  spill: nd, spill_tq: nd, bounds: nd, sync: nd, pstats: nd,
+                  tracer_ids: nd, tracer_buf: nd, params: nd, cap: ti.i32, parts: ti.i32, spin_limit: ti.i64,
+                  step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
+                  ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
+                  use_drive: ti.template(), use_plate: ti.template(), use_tracers: ti.template(),
+                  method: ti.template()):
+    """Advance ``nsteps`` steps from ``step0`` on ``parts`` threads (see the module docstring).
+
+    ``spill`` (2·parts·n) and ``spill_tq`` (parts·n) hold thread p's reactions on later
+    threads' particles at offset p·n; ``pstats`` holds each thread's stats (ST_* slots at
+    p·N_STATS); ``sync`` must be zero on entry. Arguments otherwise as
+    :func:`taichi_gran.integrate.advance`.
+    """
+    n = radius.shape[0]
+    dt = params[P_DT]
+    trig = 0.25 * params[P_SKIN] * params[P_SKIN]
+    vmax2 = params[P_VMAX] * params[P_VMAX]
+    ti.loop_config(block_dim=BLOCK)
+    for t in range(parts * BLOCK):
+        if t % BLOCK == 0:
+            p = t // BLOCK
+            sb = p * N_STATS
+            gbase = p * n
+            arrived = 0  # barriers passed by this thread (all threads pass the same ones)
+            aborted = 0
+            if p == 0:
+                cut_ranges(nb_count, bounds, n, parts)
+            arrived += parts
+            aborted = barrier(sync, arrived, spin_limit)
+            for s in range(nsteps):
+                if aborted:
+                    break
+                step = step0 + s + 1
+                lo = bounds[p]
+                hi = bounds[p + 1]
+                # 1. kick and drift; clear the spill slots the earlier threads will write for us
+                moved = 0
+                for i in range(lo, hi):
+                    if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
+                        moved = 1
+                    for q in range(p):
+                        spill[2 * (q * n + i)] = 0.0
+                        spill[2 * (q * n + i) + 1] = 0.0
+                        if ti.static(friction):
+                            spill_tq[q * n + i] = 0.0
+                sync[SYNC_FLAGS + p] = moved
+                arrived += parts
+                aborted = barrier(sync, arrived, spin_limit)
+                if aborted:
+                    break
+                # 2. neighbour list, by thread 0 while the others wait
+                rebuild = 0
+                for q in range(parts):
+                    rebuild |= sync[SYNC_FLAGS + q]
+                if rebuild:
+                    if p == 0:
+                        needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff,
+                                                 new_count, new_j, new_hist, cell_start, cell_cursor, cell_items,
+                                                 cell_of, n, cap, params[P_LX], params[P_LY], params[P_SKIN],
+                                                 ncx, ncy)
+                        if needed > 0:
+                            pstats[ST_ERROR] = ERR_OVERFLOW
+                            pstats[ST_NEEDED] = needed
+                            pstats[ST_ERR_STEP] = step
+                        else:
+                            pstats[ST_REBUILDS] = pstats[ST_REBUILDS] + 1
+                            cut_ranges(nb_count, bounds, n, parts)
+                            # the new cut moves particles between threads: clear every spill slot
+                            for q in range(parts * n):
+                                spill[2 * q] = 0.0
+                                spill[2 * q + 1] = 0.0
+                                if ti.static(friction):
+                                    spill_tq[q] = 0.0
+                    arrived += parts
+                    aborted = barrier(sync, arrived, spin_limit)
+                    if aborted or pstats[ST_ERROR] == ERR_OVERFLOW:
+                        break
+                    lo = bounds[p]
+                    hi = bounds[p + 1]
+                # 3. pair forces of the own owners
+                pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, pstats, sb,
+                            lo, hi, cap, step, 1, friction, 1, spill, spill_tq, gbase)
+                arrived += parts
+                aborted = barrier(sync, arrived, spin_limit)
+                if aborted:
+                    break
+                # 4. spilled reactions, external forces, second kick
+                fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
+                for i in range(lo, hi):
+                    for q in range(p):
+                        f[2 * i] = f[2 * i] + spill[2 * (q * n + i)]
+                        f[2 * i + 1] = f[2 * i + 1] + spill[2 * (q * n + i) + 1]
+                        if ti.static(friction):
+                            tq[i] = tq[i] + spill_tq[q * n + i]
+                    external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
+                                      use_drag, use_drive, use_plate)
+                    sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
+                    if not (sp2 <= vmax2):  # also true for NaN
+                        if pstats[sb + ST_ERROR] == ERR_NONE:
+                            pstats[sb + ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
+                            pstats[sb + ST_ERR_STEP] = step
+                            pstats[sb + ST_ERR_PARTICLE] = i
+                if ti.static(use_tracers):  # each thread stores the tracers it owns
+                    store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, lo, hi)
+                arrived += parts
+                aborted = barrier(sync, arrived, spin_limit)
+                if aborted:
+                    break
+                failed = 0
+                for q in range(parts):
+                    if pstats[q * N_STATS + ST_ERROR] != ERR_NONE:
+                        failed = 1
+                if p == 0:
+                    pstats[ST_STEPS] = s + 1
+                if failed:
+                    break
