@@ -85,7 +85,7 @@ def cut_ranges(nb_count: ti.template(), bounds: ti.template(), n: ti.i32, parts:
 def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
                   hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                   nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
-                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd,
+                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, touching: nd, touching_geom: nd,
                   spill: nd, spill_tq: nd, bounds: nd, sync: nd, pstats: nd,
                   tracer_ids: nd, tracer_buf: nd, params: nd, cap: ti.i32, parts: ti.i32, spin_limit: ti.i64,
                   step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
@@ -166,8 +166,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                     lo = bounds[p]
                     hi = bounds[p + 1]
                 # 3. pair forces of the own owners
-                pair_forces(x, v, w, f, tq, radius, mass, nb_count, nb_j, nb_hist, nb_meff, params, pstats, sb,
-                            lo, hi, cap, step, 1, friction, 1, spill, spill_tq, gbase)
+                pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params,
+                            pstats, sb, lo, hi, cap, step, 1, friction, 1, spill, spill_tq, gbase)
                 arrived += parts
                 aborted = barrier(sync, arrived, spin_limit)
                 if aborted:

@@ -206,6 +206,9 @@ class Simulation:
         self._new_count = np.zeros(st.n, np.int32)
         self._new_j = np.zeros_like(st.nb_j)
         self._new_hist = np.zeros_like(st.nb_hist)
+        # the compact list of touching pairs that the serial pair loop gathers each step
+        self._touching = np.zeros(2 * st.nb_j.size, np.int32)
+        self._touching_geom = np.zeros(3 * st.nb_j.size, st.dtype)
 
     def _grow(self, needed):
         self.state.grow_capacity(needed)
@@ -226,7 +229,8 @@ class Simulation:
                     new_j=self._new_j.reshape(-1), new_hist=self._new_hist.reshape(-1),
                     nb_meff=self._nb_meff.reshape(-1),
                     cell_start=self._cell_start, cell_cursor=self._cell_cursor, cell_items=self._cell_items,
-                    cell_of=self._cell_of, params=self._params, stats=self._stats)
+                    cell_of=self._cell_of, touching=self._touching, touching_geom=self._touching_geom,
+                    params=self._params, stats=self._stats)
         return arrs
 
     def _to_device(self) -> dict:
@@ -254,10 +258,13 @@ class Simulation:
     def _serial_args(self, a):
         return (a["x"], a["image"], a["x_ref"], a["v"], a["w"], a["f"], a["tq"], a["radius"], a["mass"])
 
-    def _list_args(self, a, meff=True):
-        cached = (a["nb_meff"],) if meff else ()  # the serial list caches m_eff per entry
-        return (a["nb_count"], a["nb_j"], a["nb_hist"], *cached, a["new_count"], a["new_j"], a["new_hist"],
-                a["cell_start"], a["cell_cursor"], a["cell_items"], a["cell_of"])
+    def _list_args(self, a, half_list=True):
+        # the half list (serial and split structures) caches m_eff per entry and gathers the
+        # touching pairs into a scratch list; the parallel structure's full list does neither
+        extra = (a["nb_meff"],) if half_list else ()
+        scratch = (a["touching"], a["touching_geom"]) if half_list else ()
+        return (a["nb_count"], a["nb_j"], a["nb_hist"], *extra, a["new_count"], a["new_j"], a["new_hist"],
+                a["cell_start"], a["cell_cursor"], a["cell_items"], a["cell_of"], *scratch)
 
     def _reset_stats(self):
         self._stats[:] = 0
@@ -266,7 +273,7 @@ class Simulation:
     def _step_parallel(self, a, step, setup):
         f = self.flags
         P.step_parallel(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
-                        a["plate_hist"], *self._list_args(a, meff=False), a["params"], a["stats"],
+                        a["plate_hist"], *self._list_args(a, half_list=False), a["params"], a["stats"],
                         self.state.capacity, step,
                         setup, self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy, f["friction"],
                         f["use_drag"], f["use_drive"], f["use_plate"], self._method)
