@@ -4,14 +4,17 @@ The serial structure (:mod:`taichi_gran.integrate`) keeps one core busy. Here th
 particles (spatially sorted) are cut into P contiguous ranges of about equal work, one
 per thread, and every thread runs the whole chunk of steps over its own range inside a
 single kernel launch. The threads meet at spin barriers (a shared counter; a few hundred
-ns each, against a Taichi launch's tens of µs), four per step:
+ns each, against a Taichi launch's tens of µs), two per step (three on a rebuild step):
 
 1. kick and drift of the own particles; each flags whether one moved > skin/2    | barrier
 2. if any flagged: thread 0 rebuilds the whole list and re-cuts the ranges      | barrier
 3. pair forces of the own owners (half list, j > i). A reaction on a partner j
-   of a later range goes to this thread's spill buffer g_p instead of f          | barrier
+   of a later range goes to this thread's spill buffer g_p instead of f (the
+   list of such j, a few per cent of the particles, is made at each rebuild)    | barrier
 4. each thread adds the spill buffers of the earlier threads to its particles
-   (in thread order), then drag, plate, drive, second kick, error checks           | barrier
+   (in thread order), then drag, plate, drive, second kick, error checks. No
+   barrier: the next step's kicks touch only the thread's own particles, and a
+   failure flag set here is read by all after the next step's first barrier.
 
 No float atomics and a fixed summation order for every particle, so a run is
 bit-identical from run to run for the same P. It differs from the serial structure in
@@ -32,11 +35,13 @@ import taichi as ti
 from .integrate import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_SPEED, P_DT, P_LX, P_LY, P_SKIN, P_VMAX,
                         ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_NEEDED, ST_REBUILDS, ST_STEPS, drive_force,
                         external_force_on, kick_drift, pair_forces, second_kick, store_tracers)
-from .neighbours import build_half_list
+from .neighbours import build_half_list, min_image
 
+vec2 = ti.math.vec2
 BLOCK = 1024
 N_STATS = 8  # per-thread stats slots (the serial kernels' ST_* layout)
-# sync[] slots: barrier counter, abort flag, then one rebuild flag per thread
+# sync[] slots: barrier counter, abort flag, then per thread a "moved > skin/2" flag, then per thread
+# a "failed" flag
 SYNC_COUNT, SYNC_ABORT, SYNC_FLAGS = 0, 1, 2
 
 nd = ti.types.ndarray()
@@ -59,14 +64,28 @@ def barrier(sync: ti.template(), target, spin_limit: ti.i64) -> ti.i32:
 
 
 @ti.func
-def cut_ranges(nb_count: ti.template(), bounds: ti.template(), n: ti.i32, parts: ti.i32):
-    """Cut 0..n into ``parts`` contiguous ranges of about equal work (list entries + particles).
+def cut_ranges(x_ref: ti.template(), radius: ti.template(), nb_count: ti.template(), nb_j: ti.template(),
+               work: ti.template(), bounds: ti.template(), n: ti.i32, parts: ti.i32, cap: ti.i32, lx, ly):
+    """Cut 0..n into ``parts`` contiguous ranges of about equal work.
 
-    A deterministic function of the list, so a resumed run cuts where the original did.
+    The work of particle i is modelled from the costs measured on this CPU, in units of
+    one list entry of the gather pass (~5 ns): 4 per list entry, 15 per touching pair
+    (the pair law) and 5 for the particle itself (kicks, drag, checks). "Touching" is
+    judged at the positions of the last rebuild (``x_ref``), so the cut is a function of
+    the state that does not change between rebuilds: a resumed run cuts where the
+    original did, whatever the launch boundaries.
     """
     total = ti.i64(0)
     for i in range(n):
-        total += nb_count[i] + 2  # ~2 entries' worth of per-particle work (kicks, drag, checks)
+        xi = vec2(x_ref[2 * i], x_ref[2 * i + 1])
+        touching = 0
+        for k in range(nb_count[i]):
+            j = nb_j[i * cap + k]
+            d = min_image(xi - vec2(x_ref[2 * j], x_ref[2 * j + 1]), lx, ly)
+            radsum = radius[i] + radius[j]
+            touching += ti.cast(d.dot(d) < radsum * radsum, ti.i32)
+        work[i] = 4 * nb_count[i] + 15 * touching + 5
+        total += work[i]
     bounds[0] = 0
     p = 1
     acc = ti.i64(0)
@@ -74,11 +93,34 @@ def cut_ranges(nb_count: ti.template(), bounds: ti.template(), n: ti.i32, parts:
         while p < parts and acc * parts >= p * total:
             bounds[p] = i
             p += 1
-        acc += nb_count[i] + 2
+        acc += work[i]
     while p < parts:
         bounds[p] = n
         p += 1
     bounds[parts] = n
+
+
+@ti.func
+def find_spill_targets(nb_count: ti.template(), nb_j: ti.template(), bounds: ti.template(), targets: ti.template(),
+                       n_targets: ti.template(), mark: ti.template(), n: ti.i32, parts: ti.i32, cap: ti.i32):
+    """For each thread p, the distinct partners j ≥ hi_p of its owners (their reactions spill).
+
+    ``targets[p·n + k]``, k < ``n_targets[p]``, in order of first appearance; ``mark`` (n)
+    is scratch. Only these slots of p's spill buffer are ever written, zeroed and read.
+    """
+    for j in range(n):
+        mark[j] = -1
+    for p in range(parts):
+        hi = bounds[p + 1]
+        cnt = 0
+        for i in range(bounds[p], hi):
+            for k in range(nb_count[i]):
+                j = nb_j[i * cap + k]
+                if j >= hi and mark[j] != p:
+                    mark[j] = p
+                    targets[p * n + cnt] = j
+                    cnt += 1
+        n_targets[p] = cnt
 
 
 @ti.kernel
@@ -86,7 +128,7 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                   hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                   nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
                   cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, touching: nd, touching_geom: nd,
-                  spill: nd, spill_tq: nd, bounds: nd, sync: nd, pstats: nd,
+                  spill: nd, spill_tq: nd, targets: nd, n_targets: nd, mark: nd, bounds: nd, sync: nd, pstats: nd,
                   tracer_ids: nd, tracer_buf: nd, params: nd, cap: ti.i32, parts: ti.i32, spin_limit: ti.i64,
                   step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
                   ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
@@ -95,7 +137,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     """Advance ``nsteps`` steps from ``step0`` on ``parts`` threads (see the module docstring).
 
     ``spill`` (2·parts·n) and ``spill_tq`` (parts·n) hold thread p's reactions on later
-    threads' particles at offset p·n; ``pstats`` holds each thread's stats (ST_* slots at
+    threads' particles at offset p·n, for the particles listed in ``targets`` (parts·n) /
+    ``n_targets`` (parts); ``mark`` (n) is scratch (the work model, spill marks); ``pstats`` holds each thread's stats (ST_* slots at
     p·N_STATS); ``sync`` must be zero on entry. Arguments otherwise as
     :func:`taichi_gran.integrate.advance`.
     """
@@ -110,32 +153,35 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             sb = p * N_STATS
             gbase = p * n
             arrived = 0  # barriers passed by this thread (all threads pass the same ones)
-            aborted = 0
             if p == 0:
-                cut_ranges(nb_count, bounds, n, parts)
+                cut_ranges(x_ref, radius, nb_count, nb_j, mark, bounds, n, parts, cap, params[P_LX], params[P_LY])
+                find_spill_targets(nb_count, nb_j, bounds, targets, n_targets, mark, n, parts, cap)
             arrived += parts
             aborted = barrier(sync, arrived, spin_limit)
+            done = 0  # steps completed
             for s in range(nsteps):
                 if aborted:
                     break
                 step = step0 + s + 1
                 lo = bounds[p]
                 hi = bounds[p + 1]
-                # 1. kick and drift; clear the spill slots the earlier threads will write for us
+                # 1. kick and drift
                 moved = 0
                 for i in range(lo, hi):
                     if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
                         moved = 1
-                    for q in range(p):
-                        spill[2 * (q * n + i)] = 0.0
-                        spill[2 * (q * n + i) + 1] = 0.0
-                        if ti.static(friction):
-                            spill_tq[q * n + i] = 0.0
                 sync[SYNC_FLAGS + p] = moved
                 arrived += parts
                 aborted = barrier(sync, arrived, spin_limit)
                 if aborted:
                     break
+                # a thread that failed in the previous step said so at its end: all stop after it
+                failed = 0
+                for q in range(parts):
+                    failed |= sync[SYNC_FLAGS + parts + q]
+                if failed:
+                    break
+                done = s
                 # 2. neighbour list, by thread 0 while the others wait
                 rebuild = 0
                 for q in range(parts):
@@ -152,20 +198,22 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                             pstats[ST_ERR_STEP] = step
                         else:
                             pstats[ST_REBUILDS] = pstats[ST_REBUILDS] + 1
-                            cut_ranges(nb_count, bounds, n, parts)
-                            # the new cut moves particles between threads: clear every spill slot
-                            for q in range(parts * n):
-                                spill[2 * q] = 0.0
-                                spill[2 * q + 1] = 0.0
-                                if ti.static(friction):
-                                    spill_tq[q] = 0.0
+                            cut_ranges(x_ref, radius, nb_count, nb_j, mark, bounds, n, parts, cap, params[P_LX], params[P_LY])
+                            find_spill_targets(nb_count, nb_j, bounds, targets, n_targets, mark, n, parts, cap)
                     arrived += parts
                     aborted = barrier(sync, arrived, spin_limit)
                     if aborted or pstats[ST_ERROR] == ERR_OVERFLOW:
                         break
                     lo = bounds[p]
                     hi = bounds[p + 1]
-                # 3. pair forces of the own owners
+                # 3. pair forces of the own owners, reactions on later threads' particles into the
+                # (cleared) spill slots
+                for k in range(n_targets[p]):
+                    j = targets[p * n + k]
+                    spill[2 * (gbase + j)] = 0.0
+                    spill[2 * (gbase + j) + 1] = 0.0
+                    if ti.static(friction):
+                        spill_tq[gbase + j] = 0.0
                 pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params,
                             pstats, sb, lo, hi, cap, step, 1, friction, 1, spill, spill_tq, gbase)
                 arrived += parts
@@ -173,13 +221,16 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 if aborted:
                     break
                 # 4. spilled reactions, external forces, second kick
+                for q in range(p):  # in thread order: a fixed summation order
+                    for k in range(n_targets[q]):
+                        j = targets[q * n + k]
+                        if lo <= j and j < hi:
+                            f[2 * j] = f[2 * j] + spill[2 * (q * n + j)]
+                            f[2 * j + 1] = f[2 * j + 1] + spill[2 * (q * n + j) + 1]
+                            if ti.static(friction):
+                                tq[j] = tq[j] + spill_tq[q * n + j]
                 fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
                 for i in range(lo, hi):
-                    for q in range(p):
-                        f[2 * i] = f[2 * i] + spill[2 * (q * n + i)]
-                        f[2 * i + 1] = f[2 * i + 1] + spill[2 * (q * n + i) + 1]
-                        if ti.static(friction):
-                            tq[i] = tq[i] + spill_tq[q * n + i]
                     external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
                                       use_drag, use_drive, use_plate)
                     sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
@@ -190,15 +241,9 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                             pstats[sb + ST_ERR_PARTICLE] = i
                 if ti.static(use_tracers):  # each thread stores the tracers it owns
                     store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, lo, hi)
-                arrived += parts
-                aborted = barrier(sync, arrived, spin_limit)
-                if aborted:
-                    break
-                failed = 0
-                for q in range(parts):
-                    if pstats[q * N_STATS + ST_ERROR] != ERR_NONE:
-                        failed = 1
-                if p == 0:
-                    pstats[ST_STEPS] = s + 1
-                if failed:
-                    break
+                # no barrier here: the next step's kicks touch only own particles, and its first
+                # barrier publishes this flag (written only here, read only after that barrier)
+                sync[SYNC_FLAGS + parts + p] = ti.cast(pstats[sb + ST_ERROR] != ERR_NONE, ti.i32)
+                done = s + 1
+            if p == 0:
+                pstats[ST_STEPS] = done

@@ -164,8 +164,11 @@ class Simulation:
         self._parts = int(parts)
         self._spill = np.zeros(2 * parts * n, self.state.dtype)
         self._spill_tq = np.zeros(parts * n, self.state.dtype)
+        self._spill_targets = np.zeros(parts * n, np.int32)
+        self._n_spill_targets = np.zeros(parts, np.int32)
+        self._spill_mark = np.zeros(n, np.int32)
         self._bounds = np.zeros(parts + 1, np.int32)
-        self._sync = np.zeros(S.SYNC_FLAGS + parts, np.int32)
+        self._sync = np.zeros(S.SYNC_FLAGS + 2 * parts, np.int32)
         self._pstats = np.zeros(parts * S.N_STATS, np.int64)
 
     def _advance_split(self, a, nsteps, tr_ids, buf, use_tr) -> bool:
@@ -174,7 +177,8 @@ class Simulation:
         self._sync[:] = 0
         self._pstats[:] = 0
         S.advance_split(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
-                        a["plate_hist"], *self._list_args(a), self._spill, self._spill_tq, self._bounds,
+                        a["plate_hist"], *self._list_args(a), self._spill, self._spill_tq, self._spill_targets,
+                        self._n_spill_targets, self._spill_mark, self._bounds,
                         self._sync, self._pstats, tr_ids, buf.reshape(-1), a["params"], st.capacity,
                         self._parts, self.SPIN_LIMIT, st.step, int(nsteps), self.dt, self._F0, self._omega,
                         self._Fc, self._ncx, self._ncy, f["friction"], f["use_drag"], f["use_drive"],

@@ -329,7 +329,7 @@ def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, st
         return "incomplete", None  # unreadable (a writer killed mid-flush): rerun it
     if status != "complete":
         return "incomplete", None
-    # engine settings (threads, arch) do not change the trajectory
+    # engine settings (threads, arch, structure) change the trajectory in round-off only
     strip = lambda d: {k: v for k, v in d.items() if k != "engine"}  # noqa: E731
     if strip(stored) != strip(scene_data):
         return "different", "exists as a complete run of a different scene"
@@ -408,6 +408,9 @@ def run_sweep(base: Scene, settings: dict[str, list], seeds: int = 1, out_dir: s
     for label, scene in points:
         data = copy.deepcopy(scene.data)
         if data["engine"]["threads"] is None:  # one Taichi thread per worker process: no oversubscription
+            data["engine"]["threads"] = 1
+        if data["engine"]["structure"] == "split":  # the workers already use every core, one system each
+            data["engine"]["structure"] = "serial"
             data["engine"]["threads"] = 1
         n_cycles = data["output"]["cycles"] if cycles is None else cycles
         path = out / f"{label}.h5"
