@@ -11,11 +11,19 @@ import sys
 from pathlib import Path
 
 
+def _engine_overrides(args) -> dict:
+    """engine.structure / engine.threads from the command line (they change round-off only)."""
+    return {k: v for k, v in (("structure", args.structure), ("threads", args.threads)) if v is not None}
+
+
 def _run(args) -> int:
     from .scene import Scene
     from .simulation import Simulation
 
     scene = Scene.from_yaml(args.scene)
+    engine = _engine_overrides(args)
+    if engine:
+        scene = scene.replace(engine=engine)
     if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     name = scene["output"]["file"] or f"{scene['name']}.h5"
@@ -37,7 +45,7 @@ def _resume(args) -> int:
 
     if args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
-    sim = Simulation.from_checkpoint(args.run)
+    sim = Simulation.from_checkpoint(args.run, engine=_engine_overrides(args))
     sim.run(cycles=args.cycles, out=args.run, append=True, progress=not args.quiet)
     print(f"taichi-gran: resumed {args.run} to step {sim.state.step}", file=sys.stderr)
     return 0
@@ -100,6 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--cycles", type=int, required=True)
     rs.add_argument("--quiet", action="store_true")
     rs.set_defaults(func=_resume)
+    for q in (r, rs):
+        q.add_argument("--structure", help="override engine.structure: serial (one core), split (one system on "
+                                           "all cores of an otherwise idle machine) or parallel")
+        q.add_argument("--threads", type=int, help="override engine.threads")
 
     a = sub.add_parser("analyze", help="MSD, activity, S(q), OP and tau of run files (stored in /analysis)")
     a.add_argument("runs", nargs="+")

@@ -160,6 +160,10 @@ class Simulation:
         parts = eng["threads"] if eng["threads"] is not None else (os.cpu_count() or 1)
         if parts < 2:
             raise SceneError("engine.structure = 'split': this machine has one CPU thread; use 'serial'")
+        if parts > (os.cpu_count() or 1):
+            warnings.warn(f"engine.structure 'split' with engine.threads = {parts} on {os.cpu_count()} CPUs: "
+                          "spinning threads then take turns on the cores and run slowly", RuntimeWarning,
+                          stacklevel=3)
         n = self.state.n
         self._parts = int(parts)
         self._spill = np.zeros(2 * parts * n, self.state.dtype)
@@ -315,8 +319,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ stepping
     def advance(self, nsteps: int, tracer_buf: np.ndarray | None = None) -> None:
-        """Advance ``nsteps`` steps (one kernel launch on the serial structure, one per step on the
-        parallel one), growing the contact-history table and rerunning if it overflows."""
+        """Advance ``nsteps`` steps (one kernel launch on the serial and split structures, one per step
+        on the parallel one), growing the contact-history table and rerunning if it overflows."""
         st, f = self.state, self.flags
         if not st.forces_valid:
             self.setup()
@@ -452,8 +456,12 @@ class Simulation:
         return Path(out) if out is not None else None
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path) -> "Simulation":
-        """Continue a run file from its checkpoint: same scene, bit-identical state."""
+    def from_checkpoint(cls, path: str | Path, engine: dict | None = None) -> "Simulation":
+        """Continue a run file from its checkpoint: same scene, bit-identical state.
+
+        ``engine``: overrides of the scene's ``engine`` section (e.g. ``{"structure": "serial"}``);
+        the continuation is then bit-identical only if they match the original run's.
+        """
         with open_run(path) as h:
             group = h["checkpoint"] if "checkpoint" in h else None
             if group is None and "checkpoint_slots" in h:  # killed while relinking: take the newest complete slot
@@ -463,4 +471,6 @@ class Simulation:
                 raise SceneError(f"{path}: has no checkpoint (written with output.checkpoint: false?)")
             scene = Scene(yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]), source=str(path))
             state = State.from_group(group)
+        if engine:
+            scene = scene.replace(engine=engine)
         return cls(scene, state=state)

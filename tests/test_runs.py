@@ -1,4 +1,5 @@
 """Run files: layout, bit-identical reruns, bit-identical resume, starting from stored states."""
+import os
 import subprocess
 import sys
 
@@ -185,3 +186,23 @@ def test_checkpoint_survives_a_writer_killed_mid_checkpoint(tmp_path):
     assert sim.state.step == 2000
     sim.advance(1000)
     np.testing.assert_array_equal(sim.state.unwrapped_positions(), frames(out)["position"][3])
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the split structure needs 2 CPU threads")
+def test_cli_engine_overrides_run_split_and_resume_serial(tmp_path, capsys):
+    """`--structure` overrides engine.structure for run and resume (a busy machine can finish a split run
+    on one core); a bad value is a one-line error with exit status 2."""
+    from taichi_gran.cli import main
+
+    scene = tmp_path / "tiny.yaml"
+    scene.write_text(yaml.safe_dump(dict(SMALL, name="tiny")))
+    assert main(["run", str(scene), "--out", str(tmp_path), "--cycles", "1", "--structure", "split", "--quiet"]) == 0
+    run = tmp_path / "tiny.h5"
+    with h5py.File(run) as h:
+        assert yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"])["engine"]["structure"] == "split"
+    assert main(["resume", str(run), "--cycles", "1", "--structure", "serial", "--quiet"]) == 0
+    with h5py.File(run) as h:
+        assert h.attrs["status"] == "complete"
+        assert list(h["particles/all/position/step"][...]) == [0, 1000, 2000]
+    assert main(["run", str(scene), "--out", str(tmp_path), "--structure", "omp", "--overwrite", "--quiet"]) == 2
+    assert "engine.structure = 'omp'" in capsys.readouterr().err
