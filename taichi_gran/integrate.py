@@ -55,7 +55,7 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
 
     1. over the list entries: the minimum-image distance; each entry is written to the end
        of a compact list of touching pairs (``touching``: owner i and entry e; ``touching_geom``:
-       del and r²), whose end only advances when the pair touches, so there is no branch.
+       del), whose end only advances when the pair touches, so there is no branch.
        The history of a pair that does not touch is zeroed (LAMMPS).
     2. over the touching pairs: the pair law, +F on i and −F on j.
 
@@ -83,9 +83,8 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
             touch = rsq < radsum * radsum
             touching[2 * end] = i
             touching[2 * end + 1] = e
-            touching_geom[3 * end] = d[0]
-            touching_geom[3 * end + 1] = d[1]
-            touching_geom[3 * end + 2] = rsq
+            touching_geom[2 * end] = d[0]
+            touching_geom[2 * end + 1] = d[1]
             if ti.static(friction):
                 nb_hist[2 * e] = ti.select(touch, nb_hist[2 * e], 0.0)
                 nb_hist[2 * e + 1] = ti.select(touch, nb_hist[2 * e + 1], 0.0)
@@ -94,8 +93,8 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
         i = touching[2 * c]
         e = touching[2 * c + 1]
         j = nb_j[e]
-        d = vec2(touching_geom[3 * c], touching_geom[3 * c + 1])
-        rsq = touching_geom[3 * c + 2]
+        d = vec2(touching_geom[2 * c], touching_geom[2 * c + 1])
+        rsq = d.dot(d)  # the same operations as in pass 1: the same bits
         ri = radius[i]
         rj = radius[j]
         hist = vec2(nb_hist[2 * e], nb_hist[2 * e + 1])

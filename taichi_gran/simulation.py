@@ -216,7 +216,7 @@ class Simulation:
         self._new_hist = np.zeros_like(st.nb_hist)
         # the compact list of touching pairs that the serial pair loop gathers each step
         self._touching = np.zeros(2 * st.nb_j.size, np.int32)
-        self._touching_geom = np.zeros(3 * st.nb_j.size, st.dtype)
+        self._touching_geom = np.zeros(2 * st.nb_j.size, st.dtype)
 
     def _grow(self, needed):
         self.state.grow_capacity(needed)
