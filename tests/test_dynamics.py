@@ -272,3 +272,21 @@ def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_pa
     assert sim.structure == "serial"
     with h5py.File(tmp_path / "fallback.h5") as h:
         assert np.array_equal(h["particles/all/position/value"][...], xs)
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads")
+def test_split_structure_matches_serial_for_the_surface_system():
+    """The plate history is per particle and is updated by the thread that owns the particle: the
+    surface system (Fig. 4 scene, N = 300, 3000 steps) on the split structure follows the serial one to
+    round-off in positions and plate histories, with the same rebuilds."""
+    base = Scene.from_yaml(Path(__file__).parent.parent / "scenes" / "surface_fig4_phi0825_F0_middle.yaml")
+    base = base.replace(system={"n": 300}, output={"tracers": []})
+    runs = {}
+    for structure in ("serial", "split"):
+        sim = Simulation(base.replace(engine={"structure": structure}))
+        sim.advance(3000)
+        runs[structure] = sim
+    a, b = runs["serial"], runs["split"]
+    np.testing.assert_allclose(b.state.unwrapped_positions(), a.state.unwrapped_positions(), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.state.plate_hist, a.state.plate_hist, rtol=0, atol=1e-10)
+    assert np.any(a.state.plate_hist != 0) and b.rebuilds == a.rebuilds
