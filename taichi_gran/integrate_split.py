@@ -51,8 +51,9 @@ nd = ti.types.ndarray()
 def barrier(sync: ti.template(), target, spin_limit: ti.i64) -> ti.i32:
     """Wait until all P threads have arrived (the counter reaches ``target``); 1 if aborted.
 
-    The atomic add is a full memory barrier on x86 and keeps the compiler from moving the
-    plain loads and stores of the step across it.
+    Taichi emits the atomics as sequentially consistent read-modify-writes (LLVM ``atomicrmw
+    ... seq_cst``; the read is ``or 0``, which LLVM does not hoist out of the loop): they order
+    every thread's plain loads and stores of the step before and after the barrier, on any CPU.
     """
     ti.atomic_add(sync[SYNC_COUNT], 1)
     spins = ti.i64(0)
