@@ -210,6 +210,35 @@ def drive_force(t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64) -> ti.f64:
     return F0 * ti.sin(omega * t) + Fc
 
 
+@ti.func
+def advance_particles(lo, hi, x: ti.template(), x_ref: ti.template(), v: ti.template(), w: ti.template(),
+                      f: ti.template(), tq: ti.template(), mass: ti.template(), hdtm: ti.template(),
+                      hdti: ti.template(), drag: ti.template(), driven: ti.template(), plate_on: ti.template(),
+                      plate_hist: ti.template(), params: ti.template(), stats: ti.template(), sb, fy, dt, trig,
+                      vmax2, step, next_kick, friction: ti.template(), use_drag: ti.template(),
+                      use_drive: ti.template(), use_plate: ti.template(), method: ti.template()) -> ti.i32:
+    """Particles lo ≤ i < hi after the pair forces: drag, plate, drive, second half kick and the
+    blow-up checks (recorded in ``stats`` at ``sb`` + ST_*); with ``next_kick`` also the next
+    step's first kick and drift in the same pass (one sweep over the particle arrays instead of
+    two; each particle sees the same operations in the same order). Returns 1 if a particle
+    then moved more than skin/2 since the last build.
+    """
+    moved = 0
+    for i in range(lo, hi):
+        external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
+                          use_drag, use_drive, use_plate)
+        sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
+        if not (sp2 <= vmax2):  # also true for NaN
+            if stats[sb + ST_ERROR] == ERR_NONE:
+                stats[sb + ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
+                stats[sb + ST_ERR_STEP] = step
+                stats[sb + ST_ERR_PARTICLE] = i
+        if next_kick:
+            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
+                moved = 1
+    return moved
+
+
 @ti.kernel
 def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
                  drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
@@ -263,44 +292,45 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
     vmax2 = params[P_VMAX] * params[P_VMAX]
     ti.loop_config(serialize=True)
-    for s in range(nsteps):
-        step = step0 + s + 1
-        # 1. first half kick and drift; track the largest displacement since the build
+    for _ in range(1):
+        # 1. first half kick and drift of the first step; track the largest displacement since the
+        # build. The later first kicks share a pass with the previous step's second kick (below).
         rebuild = 0
         for i in range(n):
             if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
                 rebuild = 1
-        # 2. neighbour list
-        overflow = 0
-        if rebuild:
-            needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
-                                     new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap,
-                                     params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
-            if needed > 0:
-                stats[ST_ERROR] = ERR_OVERFLOW
-                stats[ST_NEEDED] = needed
-                stats[ST_ERR_STEP] = step
-                overflow = 1
-            else:
-                stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
-        if overflow:
-            break
-        # 3. pair forces at (x_{n+1}, v_{n+1/2}, ω_{n+1/2})
-        pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params, stats,
-                    0, 0, n, cap, step, 1, friction, 0, f, tq, 0)
-        # 4.–5. external forces and the second half kick in one pass; catch a blow-up where it shows
-        fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
-        for i in range(n):
-            external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
-                              use_drag, use_drive, use_plate)
-            sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
-            if not (sp2 <= vmax2):  # also true for NaN
-                if stats[ST_ERROR] == ERR_NONE:
-                    stats[ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
+        for s in range(nsteps):
+            step = step0 + s + 1
+            # 2. neighbour list
+            overflow = 0
+            if rebuild:
+                needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count,
+                                         new_j, new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap,
+                                         params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
+                if needed > 0:
+                    stats[ST_ERROR] = ERR_OVERFLOW
+                    stats[ST_NEEDED] = needed
                     stats[ST_ERR_STEP] = step
-                    stats[ST_ERR_PARTICLE] = i
-        if ti.static(use_tracers):
-            store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, 0, n)
-        stats[ST_STEPS] = s + 1
-        if stats[ST_ERROR] != ERR_NONE:
-            break
+                    overflow = 1
+                else:
+                    stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
+            if overflow:
+                break
+            # 3. pair forces at (x_{n+1}, v_{n+1/2}, ω_{n+1/2})
+            pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params,
+                        stats, 0, 0, n, cap, step, 1, friction, 0, f, tq, 0)
+            # 4.–5. external forces and the second half kick; catch a blow-up where it shows
+            fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
+            rebuild = advance_particles(0, n, x, x_ref, v, w, f, tq, mass, hdtm, hdti, drag, driven, plate_on,
+                                        plate_hist, params, stats, 0, fy, dt, trig, vmax2, step,
+                                        s + 1 < nsteps and not use_tracers, friction, use_drag, use_drive,
+                                        use_plate, method)
+            if ti.static(use_tracers):  # they sample the state between the second and the next first kick
+                store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, 0, n)
+                if s + 1 < nsteps:
+                    for i in range(n):
+                        if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
+                            rebuild = 1
+            stats[ST_STEPS] = s + 1
+            if stats[ST_ERROR] != ERR_NONE:
+                break

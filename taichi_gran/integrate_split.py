@@ -12,9 +12,10 @@ ns each, against a Taichi launch's tens of µs), two per step (three on a rebuil
    of a later range goes to this thread's spill buffer g_p instead of f (the
    list of such j, a few per cent of the particles, is made at each rebuild)    | barrier
 4. each thread adds the spill buffers of the earlier threads to its particles
-   (in thread order), then drag, plate, drive, second kick, error checks. No
-   barrier: the next step's kicks touch only the thread's own particles, and a
-   failure flag set here is read by all after the next step's first barrier.
+   (in thread order), then drag, plate, drive, second kick, error checks, and in
+   the same pass the next step's phase 1. No barrier: the kicks touch only the
+   thread's own particles, and a failure flag set here is read by all after the
+   next step's first barrier.
 
 No float atomics and a fixed summation order for every particle, so a run is
 bit-identical from run to run for the same P. It differs from the serial structure in
@@ -32,9 +33,9 @@ iterations with ``block_dim = BLOCK``; only the first iteration of each block wo
 
 import taichi as ti
 
-from .integrate import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_SPEED, P_DT, P_LX, P_LY, P_SKIN, P_VMAX,
-                        ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_NEEDED, ST_REBUILDS, ST_STEPS, drive_force,
-                        external_force_on, kick_drift, pair_forces, second_kick, store_tracers)
+from .integrate import (ERR_NONE, ERR_OVERFLOW, P_DT, P_LX, P_LY, P_SKIN, P_VMAX, ST_ERR_STEP, ST_ERROR,
+                        ST_NEEDED, ST_REBUILDS, ST_STEPS, advance_particles, drive_force, kick_drift, pair_forces,
+                        store_tracers)
 from .neighbours import build_half_list, min_image
 
 vec2 = ti.math.vec2
@@ -160,17 +161,17 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             arrived += parts
             aborted = barrier(sync, arrived, spin_limit)
             done = 0  # steps completed
+            # 1. kick and drift of the first step; the later ones share a pass with phase 4
+            moved = 0
+            for i in range(bounds[p], bounds[p + 1]):
+                if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
+                    moved = 1
             for s in range(nsteps):
                 if aborted:
                     break
                 step = step0 + s + 1
                 lo = bounds[p]
                 hi = bounds[p + 1]
-                # 1. kick and drift
-                moved = 0
-                for i in range(lo, hi):
-                    if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
-                        moved = 1
                 sync[SYNC_FLAGS + p] = moved
                 arrived += parts
                 aborted = barrier(sync, arrived, spin_limit)
@@ -231,17 +232,16 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                             if ti.static(friction):
                                 tq[j] = tq[j] + spill_tq[q * n + j]
                 fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
-                for i in range(lo, hi):
-                    external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 1,
-                                      use_drag, use_drive, use_plate)
-                    sp2 = second_kick(i, v, w, f, tq, hdtm, hdti, friction, method)
-                    if not (sp2 <= vmax2):  # also true for NaN
-                        if pstats[sb + ST_ERROR] == ERR_NONE:
-                            pstats[sb + ST_ERROR] = ERR_SPEED if sp2 == sp2 else ERR_NONFINITE
-                            pstats[sb + ST_ERR_STEP] = step
-                            pstats[sb + ST_ERR_PARTICLE] = i
-                if ti.static(use_tracers):  # each thread stores the tracers it owns
+                moved = advance_particles(lo, hi, x, x_ref, v, w, f, tq, mass, hdtm, hdti, drag, driven, plate_on,
+                                          plate_hist, params, pstats, sb, fy, dt, trig, vmax2, step,
+                                          s + 1 < nsteps and not use_tracers, friction, use_drag, use_drive,
+                                          use_plate, method)
+                if ti.static(use_tracers):  # each thread stores the tracers it owns, then kicks
                     store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, lo, hi)
+                    if s + 1 < nsteps:
+                        for i in range(lo, hi):
+                            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
+                                moved = 1
                 # no barrier here: the next step's kicks touch only own particles, and its first
                 # barrier publishes this flag (written only here, read only after that barrier)
                 sync[SYNC_FLAGS + parts + p] = ti.cast(pstats[sb + ST_ERROR] != ERR_NONE, ti.i32)
