@@ -22,7 +22,7 @@ All arrays are NumPy arrays passed as Taichi ndarrays (no copies on the CPU), ow
 import taichi as ti
 
 from .contacts import pair_force, plate_force
-from .neighbours import build_half_list, min_image
+from .neighbours import build_half_list, gather_candidates, min_image
 
 vec2 = ti.math.vec2
 
@@ -35,8 +35,8 @@ INTEGRATORS = {"velocity_verlet": VELOCITY_VERLET, "euler": SEMI_IMPLICIT_EULER,
 
 # params[] slots (floats, in the state's precision)
 (P_LX, P_LY, P_DT, P_SKIN, P_KN, P_KT, P_GN, P_GT, P_MU,
- P_PKT, P_PGT, P_PMU, P_PG, P_MAXOVL, P_VMAX) = range(15)
-N_PARAMS = 15
+ P_PKT, P_PGT, P_PMU, P_PG, P_MAXOVL, P_VMAX, P_CSKIN) = range(16)
+N_PARAMS = 16
 
 nd = ti.types.ndarray()
 
@@ -44,7 +44,8 @@ nd = ti.types.ndarray()
 @ti.func
 def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.template(), tq: ti.template(),
                 radius: ti.template(), nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
-                nb_meff: ti.template(), touching: ti.template(), touching_geom: ti.template(), params: ti.template(),
+                nb_meff: ti.template(), cand: ti.template(), cand_end: ti.i32, touching: ti.template(),
+                touching_geom: ti.template(), params: ti.template(),
                 stats: ti.template(), sb: ti.i32, lo: ti.i32, hi: ti.i32, cap: ti.i32, step: ti.i64,
                 update_history: ti.template(), friction: ti.template(), spill: ti.template(), g: ti.template(),
                 g_tq: ti.template(), gbase):
@@ -71,24 +72,22 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
     max_ovl = params[P_MAXOVL]
     start = lo * cap
     end = start
-    for i in range(lo, hi):
-        xi = vec2(x[2 * i], x[2 * i + 1])
-        ri = radius[i]
-        for k in range(nb_count[i]):
-            e = i * cap + k
-            j = nb_j[e]
-            d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
-            radsum = ri + radius[j]
-            rsq = d.dot(d)
-            touch = rsq < radsum * radsum
-            touching[2 * end] = i
-            touching[2 * end + 1] = e
-            touching_geom[2 * end] = d[0]
-            touching_geom[2 * end + 1] = d[1]
-            if ti.static(friction):
-                nb_hist[2 * e] = ti.select(touch, nb_hist[2 * e], 0.0)
-                nb_hist[2 * e + 1] = ti.select(touch, nb_hist[2 * e + 1], 0.0)
-            end += ti.cast(touch, ti.i32)
+    for a in range(start, cand_end):
+        i = cand[2 * a]
+        e = cand[2 * a + 1]
+        j = nb_j[e]
+        d = min_image(vec2(x[2 * i], x[2 * i + 1]) - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
+        radsum = radius[i] + radius[j]
+        rsq = d.dot(d)
+        touch = rsq < radsum * radsum
+        touching[2 * end] = i
+        touching[2 * end + 1] = e
+        touching_geom[2 * end] = d[0]
+        touching_geom[2 * end + 1] = d[1]
+        if ti.static(friction):
+            nb_hist[2 * e] = ti.select(touch, nb_hist[2 * e], 0.0)
+            nb_hist[2 * e + 1] = ti.select(touch, nb_hist[2 * e + 1], 0.0)
+        end += ti.cast(touch, ti.i32)
     for c in range(start, end):
         i = touching[2 * c]
         e = touching[2 * c + 1]
@@ -214,8 +213,8 @@ def drive_force(t: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64) -> ti.f64:
 def advance_particles(lo, hi, x: ti.template(), x_ref: ti.template(), v: ti.template(), w: ti.template(),
                       f: ti.template(), tq: ti.template(), mass: ti.template(), hdtm: ti.template(),
                       hdti: ti.template(), drag: ti.template(), driven: ti.template(), plate_on: ti.template(),
-                      plate_hist: ti.template(), params: ti.template(), stats: ti.template(), sb, fy, dt, trig,
-                      vmax2, step, next_kick, friction: ti.template(), use_drag: ti.template(),
+                      plate_hist: ti.template(), x_cand: ti.template(), params: ti.template(),
+                      stats: ti.template(), sb, fy, dt, trig, ctrig, vmax2, step, next_kick, friction: ti.template(), use_drag: ti.template(),
                       use_drive: ti.template(), use_plate: ti.template(), method: ti.template()) -> ti.i32:
     """Particles lo ≤ i < hi after the pair forces: drag, plate, drive, second half kick and the
     blow-up checks (recorded in ``stats`` at ``sb`` + ST_*); with ``next_kick`` also the next
@@ -234,17 +233,28 @@ def advance_particles(lo, hi, x: ti.template(), x_ref: ti.template(), v: ti.temp
                 stats[sb + ST_ERR_STEP] = step
                 stats[sb + ST_ERR_PARTICLE] = i
         if next_kick:
-            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
-                moved = 1
+            kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
+            moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
     return moved
+
+
+@ti.func
+def moved_flags(i, x: ti.template(), x_ref: ti.template(), x_cand: ti.template(), trig, ctrig) -> ti.i32:
+    """Bit 1: particle i moved more than skin/2 since the list build (rebuild the list); bit 2: more
+    than the candidate skin / 2 since the candidates were gathered (gather them again)."""
+    dx = x[2 * i] - x_ref[2 * i]
+    dy = x[2 * i + 1] - x_ref[2 * i + 1]
+    cx = x[2 * i] - x_cand[2 * i]
+    cy = x[2 * i + 1] - x_cand[2 * i + 1]
+    return ti.cast(dx * dx + dy * dy > trig, ti.i32) | (ti.cast(cx * cx + cy * cy > ctrig, ti.i32) << 1)
 
 
 @ti.kernel
 def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
                  drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                  nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
-                 cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, touching: nd, touching_geom: nd,
-                 params: nd, stats: nd, cap: ti.i32, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64,
+                 cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, cand: nd, x_cand: nd, touching: nd,
+                 touching_geom: nd, params: nd, stats: nd, cap: ti.i32, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64,
                  Fc: ti.f64, ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
                  use_drive: ti.template(), use_plate: ti.template()):
     """LAMMPS ``Verlet::setup``: build the list and compute forces at (x_n, v_n), no history increment."""
@@ -263,8 +273,10 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
                 f[2 * i] = 0.0
                 f[2 * i + 1] = 0.0
                 tq[i] = 0.0
-            pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params, stats,
-                        0, 0, n, cap, step0, 0, friction, 0, f, tq, 0)
+            cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, 0, n, cap, params[P_LX],
+                                         params[P_LY], params[P_CSKIN])
+            pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, cand, cand_end, touching,
+                        touching_geom, params, stats, 0, 0, n, cap, step0, 0, friction, 0, f, tq, 0)
             fy = drive_force(ti.cast(step0, ti.f64) * dt64, F0, omega, Fc)
             for i in range(n):
                 external_force_on(i, v, f, mass, drag, driven, plate_on, plate_hist, params, fy, 0,
@@ -275,8 +287,8 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
 def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
             hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
             nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
-            cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, touching: nd, touching_geom: nd,
-            tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd, cap: ti.i32,
+            cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, cand: nd, x_cand: nd, touching: nd,
+            touching_geom: nd, tracer_ids: nd, tracer_buf: nd, params: nd, stats: nd, cap: ti.i32,
             step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
             ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
             use_plate: ti.template(), use_tracers: ti.template(), method: ti.template()):
@@ -290,20 +302,24 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
     n = radius.shape[0]
     dt = params[P_DT]
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
+    ctrig = 0.25 * params[P_CSKIN] * params[P_CSKIN]
     vmax2 = params[P_VMAX] * params[P_VMAX]
     ti.loop_config(serialize=True)
     for _ in range(1):
-        # 1. first half kick and drift of the first step; track the largest displacement since the
-        # build. The later first kicks share a pass with the previous step's second kick (below).
-        rebuild = 0
+        cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, 0, n, cap, params[P_LX], params[P_LY],
+                                     params[P_CSKIN])
+        # 1. first half kick and drift of the first step; track the largest displacements since the
+        # build and since the candidates were gathered. The later first kicks share a pass with the
+        # previous step's second kick (below).
+        moved = 0
         for i in range(n):
-            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
-                rebuild = 1
+            kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
+            moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
         for s in range(nsteps):
             step = step0 + s + 1
             # 2. neighbour list
             overflow = 0
-            if rebuild:
+            if moved & 1:
                 needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count,
                                          new_j, new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap,
                                          params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
@@ -316,21 +332,24 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
                     stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
             if overflow:
                 break
+            if moved:  # a new list, or a particle moved more than half the candidate skin
+                cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, 0, n, cap, params[P_LX],
+                                             params[P_LY], params[P_CSKIN])
             # 3. pair forces at (x_{n+1}, v_{n+1/2}, ω_{n+1/2})
-            pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params,
-                        stats, 0, 0, n, cap, step, 1, friction, 0, f, tq, 0)
+            pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, cand, cand_end, touching,
+                        touching_geom, params, stats, 0, 0, n, cap, step, 1, friction, 0, f, tq, 0)
             # 4.–5. external forces and the second half kick; catch a blow-up where it shows
             fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
-            rebuild = advance_particles(0, n, x, x_ref, v, w, f, tq, mass, hdtm, hdti, drag, driven, plate_on,
-                                        plate_hist, params, stats, 0, fy, dt, trig, vmax2, step,
-                                        s + 1 < nsteps and not use_tracers, friction, use_drag, use_drive,
-                                        use_plate, method)
+            moved = advance_particles(0, n, x, x_ref, v, w, f, tq, mass, hdtm, hdti, drag, driven, plate_on,
+                                      plate_hist, x_cand, params, stats, 0, fy, dt, trig, ctrig, vmax2, step,
+                                      s + 1 < nsteps and not use_tracers, friction, use_drag, use_drive,
+                                      use_plate, method)
             if ti.static(use_tracers):  # they sample the state between the second and the next first kick
                 store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, 0, n)
                 if s + 1 < nsteps:
                     for i in range(n):
-                        if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
-                            rebuild = 1
+                        kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
+                        moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
             stats[ST_STEPS] = s + 1
             if stats[ST_ERROR] != ERR_NONE:
                 break

@@ -33,10 +33,10 @@ iterations with ``block_dim = BLOCK``; only the first iteration of each block wo
 
 import taichi as ti
 
-from .integrate import (ERR_NONE, ERR_OVERFLOW, P_DT, P_LX, P_LY, P_SKIN, P_VMAX, ST_ERR_STEP, ST_ERROR,
-                        ST_NEEDED, ST_REBUILDS, ST_STEPS, advance_particles, drive_force, kick_drift, pair_forces,
-                        store_tracers)
-from .neighbours import build_half_list, min_image
+from .integrate import (ERR_NONE, ERR_OVERFLOW, P_CSKIN, P_DT, P_LX, P_LY, P_SKIN, P_VMAX, ST_ERR_STEP, ST_ERROR,
+                        ST_NEEDED, ST_REBUILDS, ST_STEPS, advance_particles, drive_force, kick_drift, moved_flags,
+                        pair_forces, store_tracers)
+from .neighbours import build_half_list, gather_candidates, min_image
 
 vec2 = ti.math.vec2
 BLOCK = 1024
@@ -129,7 +129,8 @@ def find_spill_targets(nb_count: ti.template(), nb_j: ti.template(), bounds: ti.
 def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
                   hdtm: nd, hdti: nd, drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                   nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
-                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, touching: nd, touching_geom: nd,
+                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, cand: nd, x_cand: nd, touching: nd,
+                  touching_geom: nd,
                   spill: nd, spill_tq: nd, targets: nd, n_targets: nd, mark: nd, bounds: nd, sync: nd, pstats: nd,
                   tracer_ids: nd, tracer_buf: nd, params: nd, cap: ti.i32, parts: ti.i32, spin_limit: ti.i64,
                   step0: ti.i64, nsteps: ti.i32, dt64: ti.f64, F0: ti.f64, omega: ti.f64, Fc: ti.f64,
@@ -147,6 +148,7 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     n = radius.shape[0]
     dt = params[P_DT]
     trig = 0.25 * params[P_SKIN] * params[P_SKIN]
+    ctrig = 0.25 * params[P_CSKIN] * params[P_CSKIN]
     vmax2 = params[P_VMAX] * params[P_VMAX]
     ti.loop_config(block_dim=BLOCK)
     for t in range(parts * BLOCK):
@@ -161,11 +163,13 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             arrived += parts
             aborted = barrier(sync, arrived, spin_limit)
             done = 0  # steps completed
+            cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, bounds[p], bounds[p + 1], cap,
+                                         params[P_LX], params[P_LY], params[P_CSKIN])
             # 1. kick and drift of the first step; the later ones share a pass with phase 4
             moved = 0
             for i in range(bounds[p], bounds[p + 1]):
-                if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
-                    moved = 1
+                kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
+                moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
             for s in range(nsteps):
                 if aborted:
                     break
@@ -185,10 +189,10 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                     break
                 done = s
                 # 2. neighbour list, by thread 0 while the others wait
-                rebuild = 0
+                moved_any = 0  # bit 1: rebuild the list; bit 2: gather the candidates again
                 for q in range(parts):
-                    rebuild |= sync[SYNC_FLAGS + q]
-                if rebuild:
+                    moved_any |= sync[SYNC_FLAGS + q]
+                if moved_any & 1:
                     if p == 0:
                         needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff,
                                                  new_count, new_j, new_hist, cell_start, cell_cursor, cell_items,
@@ -208,6 +212,9 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                         break
                     lo = bounds[p]
                     hi = bounds[p + 1]
+                if moved_any:  # every thread, at the same step: x_cand stays one consistent snapshot
+                    cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, lo, hi, cap, params[P_LX],
+                                                 params[P_LY], params[P_CSKIN])
                 # 3. pair forces of the own owners, reactions on later threads' particles into the
                 # (cleared) spill slots
                 for k in range(n_targets[p]):
@@ -216,8 +223,9 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                     spill[2 * (gbase + j) + 1] = 0.0
                     if ti.static(friction):
                         spill_tq[gbase + j] = 0.0
-                pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, touching, touching_geom, params,
-                            pstats, sb, lo, hi, cap, step, 1, friction, 1, spill, spill_tq, gbase)
+                pair_forces(x, v, w, f, tq, radius, nb_count, nb_j, nb_hist, nb_meff, cand, cand_end, touching,
+                            touching_geom, params, pstats, sb, lo, hi, cap, step, 1, friction, 1, spill, spill_tq,
+                            gbase)
                 arrived += parts
                 aborted = barrier(sync, arrived, spin_limit)
                 if aborted:
@@ -233,15 +241,15 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                                 tq[j] = tq[j] + spill_tq[q * n + j]
                 fy = drive_force(ti.cast(step, ti.f64) * dt64, F0, omega, Fc)
                 moved = advance_particles(lo, hi, x, x_ref, v, w, f, tq, mass, hdtm, hdti, drag, driven, plate_on,
-                                          plate_hist, params, pstats, sb, fy, dt, trig, vmax2, step,
+                                          plate_hist, x_cand, params, pstats, sb, fy, dt, trig, ctrig, vmax2, step,
                                           s + 1 < nsteps and not use_tracers, friction, use_drag, use_drive,
                                           use_plate, method)
                 if ti.static(use_tracers):  # each thread stores the tracers it owns, then kicks
                     store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, lo, hi)
                     if s + 1 < nsteps:
                         for i in range(lo, hi):
-                            if kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method) > trig:
-                                moved = 1
+                            kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
+                            moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
                 # no barrier here: the next step's kicks touch only own particles, and its first
                 # barrier publishes this flag (written only here, read only after that barrier)
                 sync[SYNC_FLAGS + parts + p] = ti.cast(pstats[sb + ST_ERROR] != ERR_NONE, ti.i32)

@@ -159,3 +159,32 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
             x_ref[2 * i] = x[2 * i]
             x_ref[2 * i + 1] = x[2 * i + 1]
     return overflow
+
+
+@ti.func
+def gather_candidates(x: ti.template(), radius: ti.template(), nb_count: ti.template(), nb_j: ti.template(),
+                      cand: ti.template(), x_cand: ti.template(), lo: ti.i32, hi: ti.i32, cap: ti.i32, lx, ly,
+                      cskin) -> ti.i32:
+    """The list entries of owners lo..hi−1 that can touch soon: r < R_i + R_j + ``cskin``.
+
+    A second, inner skin (``cskin`` < skin) inside the Verlet list: an entry left out is more
+    than cskin apart, and cannot touch before some particle has moved more than cskin/2,
+    when the candidates are gathered again (``x_cand`` keeps the positions of this gather).
+    Pairs that do not touch keep a zero history, so leaving them out changes nothing. Writes
+    (owner i, entry e) at ``cand[2·lo·cap ...]`` in entry order, branch-free; returns the end.
+    """
+    end = lo * cap
+    for i in range(lo, hi):
+        xi = vec2(x[2 * i], x[2 * i + 1])
+        ri = radius[i]
+        for k in range(nb_count[i]):
+            e = i * cap + k
+            j = nb_j[e]
+            d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
+            reach = ri + radius[j] + cskin
+            cand[2 * end] = i
+            cand[2 * end + 1] = e
+            end += ti.cast(d.dot(d) < reach * reach, ti.i32)
+        x_cand[2 * i] = x[2 * i]
+        x_cand[2 * i + 1] = x[2 * i + 1]
+    return end

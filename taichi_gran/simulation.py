@@ -116,6 +116,7 @@ class Simulation:
         if pl:
             p[K.P_PKT], p[K.P_PGT], p[K.P_PMU], p[K.P_PG] = pl["kt"], pl["gamma_t"], pl["mu"], pl["g"]
         p[K.P_MAXOVL] = integ["max_overlap"]
+        p[K.P_CSKIN] = integ["skin"] / 6  # the inner (contact-candidate) skin, see neighbours.gather_candidates
         # a particle faster than this crosses a contact's overlap range in a few steps
         p[K.P_VMAX] = 0.1 * min(sc["species"][k]["radius"] for k in range(len(sp))) / dt
         self._params = p
@@ -215,6 +216,8 @@ class Simulation:
         self._new_j = np.zeros_like(st.nb_j)
         self._new_hist = np.zeros_like(st.nb_hist)
         # the compact list of touching pairs that the serial pair loop gathers each step
+        self._cand = np.zeros(2 * st.nb_j.size, np.int32)
+        self._x_cand = np.zeros(2 * st.n, st.dtype)
         self._touching = np.zeros(2 * st.nb_j.size, np.int32)
         self._touching_geom = np.zeros(2 * st.nb_j.size, st.dtype)
 
@@ -237,7 +240,8 @@ class Simulation:
                     new_j=self._new_j.reshape(-1), new_hist=self._new_hist.reshape(-1),
                     nb_meff=self._nb_meff.reshape(-1),
                     cell_start=self._cell_start, cell_cursor=self._cell_cursor, cell_items=self._cell_items,
-                    cell_of=self._cell_of, touching=self._touching, touching_geom=self._touching_geom,
+                    cell_of=self._cell_of, cand=self._cand, x_cand=self._x_cand, touching=self._touching,
+                    touching_geom=self._touching_geom,
                     params=self._params, stats=self._stats)
         return arrs
 
@@ -270,7 +274,7 @@ class Simulation:
         # the half list (serial and split structures) caches m_eff per entry and gathers the
         # touching pairs into a scratch list; the parallel structure's full list does neither
         extra = (a["nb_meff"],) if half_list else ()
-        scratch = (a["touching"], a["touching_geom"]) if half_list else ()
+        scratch = (a["cand"], a["x_cand"], a["touching"], a["touching_geom"]) if half_list else ()
         return (a["nb_count"], a["nb_j"], a["nb_hist"], *extra, a["new_count"], a["new_j"], a["new_hist"],
                 a["cell_start"], a["cell_cursor"], a["cell_items"], a["cell_of"], *scratch)
 
