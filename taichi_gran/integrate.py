@@ -54,14 +54,15 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
     Two passes, because about half of the list entries touch and a branch on that
     mispredicts every other entry (measured: the passes take ~27 % less time):
 
-    1. over the list entries: the minimum-image distance; each entry is written to the end
-       of a compact list of touching pairs (``touching``: owner i and entry e; ``touching_geom``:
-       del), whose end only advances when the pair touches, so there is no branch.
-       The history of a pair that does not touch is zeroed (LAMMPS).
+    1. over the candidate entries ``cand[lo·cap .. cand_end)`` (the list entries that can
+       touch, :func:`taichi_gran.neighbours.gather_candidates`): the minimum-image distance;
+       each is written to the end of a compact list of touching pairs (``touching``: owner i
+       and entry e; ``touching_geom``: del), whose end only advances when the pair touches,
+       so there is no branch. The history of a pair that does not touch is zeroed (LAMMPS).
     2. over the touching pairs: the pair law, +F on i and −F on j.
 
     Every f[i] sees the same operations in the same order as in one nested loop over the
-    list (serial: deterministic). The entries of owners lo..hi−1 lie at lo·cap .. hi·cap,
+    list (serial: deterministic); entries that are not candidates do not touch and add nothing. The entries of owners lo..hi−1 lie at lo·cap .. hi·cap,
     so their contact list fits there. With ``spill`` (static; the split structure,
     :mod:`taichi_gran.integrate_split`) the reactions on partners j ≥ hi, which another
     thread owns, go to this thread's own buffers ``g``/``g_tq`` at offset ``gbase``.
