@@ -290,3 +290,18 @@ def test_split_structure_matches_serial_for_the_surface_system():
     np.testing.assert_allclose(b.state.unwrapped_positions(), a.state.unwrapped_positions(), rtol=0, atol=1e-10)
     np.testing.assert_allclose(b.state.plate_hist, a.state.plate_hist, rtol=0, atol=1e-10)
     assert np.any(a.state.plate_hist != 0) and b.rebuilds == a.rebuilds
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads")
+def test_split_result_does_not_depend_on_launch_boundaries():
+    """The thread ranges are cut from the state at the last rebuild (x_ref, the list), so one launch of
+    1500 steps and three of 500 give the same bits: a run does not depend on how it is chunked."""
+    _, scene = lammps_scene("mu1_gt")
+    scene = scene.replace(engine={"structure": "split"})
+    a, b = Simulation(scene), Simulation(scene)
+    a.advance(1500)
+    for _ in range(3):
+        b.advance(500)
+    for key in ("x", "v", "w", "nb_hist"):
+        assert np.array_equal(getattr(a.state, key), getattr(b.state, key)), key
+    assert a.rebuilds == b.rebuilds > 3
