@@ -141,8 +141,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
 
     ``spill`` (2·parts·n) and ``spill_tq`` (parts·n) hold thread p's reactions on later
     threads' particles at offset p·n, for the particles listed in ``targets`` (parts·n) /
-    ``n_targets`` (parts); ``mark`` (n) is scratch (the work model, spill marks); ``pstats`` holds each thread's stats (ST_* slots at
-    p·N_STATS); ``sync`` must be zero on entry. Arguments otherwise as
+    ``n_targets`` (parts); ``mark`` (n) is scratch (the work model, spill marks); ``pstats``
+    holds each thread's stats (ST_* slots at p·N_STATS); ``sync`` must be zero on entry. Arguments otherwise as
     :func:`taichi_gran.integrate.advance`.
     """
     n = radius.shape[0]
@@ -165,6 +165,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             done = 0  # steps completed
             cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, bounds[p], bounds[p + 1], cap,
                                          params[P_LX], params[P_LY], params[P_CSKIN])
+            arrived += parts  # the gathers read partners' positions: no thread may drift before all are done
+            aborted = barrier(sync, arrived, spin_limit)
             # 1. kick and drift of the first step; the later ones share a pass with phase 4
             moved = 0
             for i in range(bounds[p], bounds[p + 1]):
