@@ -185,7 +185,7 @@ class Simulation:
                         a["plate_hist"], *self._list_args(a), self._spill, self._spill_tq, self._spill_targets,
                         self._n_spill_targets, self._spill_mark, self._bounds,
                         self._sync, self._pstats, tr_ids, buf.reshape(-1), a["params"], st.capacity,
-                        self._parts, self.SPIN_LIMIT, st.step, int(nsteps), self.dt, self._F0, self._omega,
+                        self._parts, self._spin_limit(), st.step, int(nsteps), self.dt, self._F0, self._omega,
                         self._Fc, self._ncx, self._ncy, f["friction"], f["use_drag"], f["use_drive"],
                         f["use_plate"], use_tr, self._method)
         if self._sync[S.SYNC_ABORT]:
@@ -203,8 +203,13 @@ class Simulation:
                 self._stats[slot] = ps[first, slot]
         return True
 
-    # a barrier that waits this many spins (seconds) gives up; the chunk then reruns serially
+    # a barrier that waits this many spins (seconds) gives up; the chunk then reruns serially.
+    # Thread 0 rebuilds the list while the others wait (~0.25 µs per particle, a few spins per
+    # µs), so large systems get proportionally longer.
     SPIN_LIMIT = 100_000_000
+
+    def _spin_limit(self) -> int:
+        return self.SPIN_LIMIT and max(self.SPIN_LIMIT, 200 * self.state.n)
 
     def _alloc_scratch(self):
         st = self.state
