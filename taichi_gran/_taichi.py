@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
+import os
+from pathlib import Path
 
 import taichi as ti
 
@@ -45,6 +48,22 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints "Starting on arch=..." to stdout
         ti.init(**kwargs)
     _current = key
+
+
+def available_cpus() -> int:
+    """int: the CPUs this process may run on: its affinity mask, capped by a cgroup CPU quota
+    (containers often report the host's CPU count to ``os.cpu_count``)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    try:
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()[:2]
+        if quota != "max":
+            n = min(n, max(1, math.ceil(int(quota) / int(period))))
+    except (OSError, ValueError):
+        pass
+    return max(1, n)
 
 
 def current() -> tuple | None:

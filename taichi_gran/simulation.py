@@ -22,7 +22,6 @@ step kernels of :mod:`taichi_gran.integrate`. The time loop of :meth:`Simulation
 """
 from __future__ import annotations
 
-import os
 import sys
 import time
 import warnings
@@ -34,7 +33,7 @@ import yaml
 from . import integrate as K
 from . import integrate_parallel as P
 from . import integrate_split as S
-from ._taichi import ensure_init
+from ._taichi import available_cpus, ensure_init
 from .initial import check_box, initial_state
 from .neighbours import grid_shape
 from .scene import Scene, SceneError
@@ -158,11 +157,12 @@ class Simulation:
 
     def _prepare_split(self):
         eng = self.scene["engine"]  # (the scene checked arch and threads)
-        parts = eng["threads"] if eng["threads"] is not None else (os.cpu_count() or 1)
+        cpus = available_cpus()
+        parts = eng["threads"] if eng["threads"] is not None else cpus
         if parts < 2:
             raise SceneError("engine.structure = 'split': this machine has one CPU thread; use 'serial'")
-        if parts > (os.cpu_count() or 1):
-            warnings.warn(f"engine.structure 'split' with engine.threads = {parts} on {os.cpu_count()} CPUs: "
+        if parts > cpus:
+            warnings.warn(f"engine.structure 'split' with engine.threads = {parts} on {cpus} CPUs: "
                           "spinning threads then take turns on the cores and run slowly", RuntimeWarning,
                           stacklevel=3)
         n = self.state.n

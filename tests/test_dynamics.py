@@ -2,7 +2,6 @@
 under the skin and the history-table capacity, LAMMPS agreement, and failure handling."""
 import json
 import math
-import os
 from pathlib import Path
 
 import h5py
@@ -11,10 +10,11 @@ import pytest
 
 from conftest import make_scene, make_sim
 from taichi_gran import Scene, SceneError, Simulation, SimulationError
+from taichi_gran._taichi import available_cpus
 
 LAMMPS = Path(__file__).parent / "data" / "lammps"
 # the split structure runs one system on every CPU thread (the test session's Taichi default)
-SPLIT = pytest.param("split", marks=pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads"))
+SPLIT = pytest.param("split", marks=pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads"))
 
 
 def lammps_scene(case, **integration):
@@ -243,7 +243,7 @@ def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, 
         assert np.array_equal(f["particles/all/position/value"][...], p["particles/all/position/value"][...])
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads")
+@pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads")
 def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_path, monkeypatch):
     """The split structure (one system on all threads, spin barriers): reruns are bit-identical,
     tracer samples agree with the serial structure to round-off, and a barrier that times out
@@ -274,7 +274,7 @@ def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_pa
         assert np.array_equal(h["particles/all/position/value"][...], xs)
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads")
+@pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads")
 def test_split_structure_matches_serial_for_the_surface_system():
     """The plate history is per particle and is updated by the thread that owns the particle: the
     surface system (Fig. 4 scene, N = 300, 3000 steps) on the split structure follows the serial one to
@@ -292,7 +292,7 @@ def test_split_structure_matches_serial_for_the_surface_system():
     assert np.any(a.state.plate_hist != 0) and b.rebuilds == a.rebuilds
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 CPU threads")
+@pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads")
 def test_split_result_does_not_depend_on_launch_boundaries():
     """The thread ranges are cut from the state at the last rebuild (x_ref, the list), so one launch of
     1500 steps and three of 500 give the same bits: a run does not depend on how it is chunked."""

@@ -1,5 +1,4 @@
 """Run files: layout, bit-identical reruns, bit-identical resume, starting from stored states."""
-import os
 import subprocess
 import sys
 
@@ -9,6 +8,7 @@ import pytest
 import yaml
 
 from taichi_gran import Scene, Simulation
+from taichi_gran._taichi import available_cpus
 from taichi_gran.storage import read_frame
 
 SMALL = {"name": "small", "system": {"n": 120, "phi": 0.80, "seed": 3},
@@ -188,7 +188,7 @@ def test_checkpoint_survives_a_writer_killed_mid_checkpoint(tmp_path):
     np.testing.assert_array_equal(sim.state.unwrapped_positions(), frames(out)["position"][3])
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the split structure needs 2 CPU threads")
+@pytest.mark.skipif(available_cpus() < 2, reason="the split structure needs 2 CPU threads")
 def test_cli_engine_overrides_run_split_and_resume_serial(tmp_path, capsys):
     """`--structure` overrides engine.structure for run and resume (a busy machine can finish a split run
     on one core); a bad value is a one-line error with exit status 2."""
