@@ -73,6 +73,18 @@ def wrap_into_box(x: ti.template(), image: ti.template(), n: ti.i32, lx, ly):
 
 
 @ti.func
+def _consider(i, j, xi: vec2, ri, skin, cnt, x: ti.template(), radius: ti.template(), new_j: ti.template(), cap,
+              lx, ly) -> ti.i32:
+    """Append partner j to owner i's new list if j > i and |x_i − x_j| ≤ R_i + R_j + skin; returns
+    the new count. Branch-free: j is always written at the next free slot (the last one once the
+    list is full: an overflowing build is discarded), and the count advances only if it belongs."""
+    d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
+    cut = ri + radius[j] + skin  # LAMMPS's order of the sum (the same list at the cutoff)
+    new_j[i * cap + ti.min(cnt, cap - 1)] = j
+    return cnt + (ti.cast(j > i, ti.i32) & ti.cast(d.dot(d) <= cut * cut, ti.i32))
+
+
+@ti.func
 def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template(), radius: ti.template(),
                     mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
                     nb_meff: ti.template(),
@@ -107,7 +119,8 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
         c = cell_of[i]
         cell_items[cell_cursor[c]] = i
         cell_cursor[c] = cell_cursor[c] + 1
-    # Neighbour search over the 3×3 block of cells (fewer when a side has < 3 cells).
+    # Neighbour search over the 3×3 block of cells (fewer when a side has < 3 cells). Away from
+    # the x edges the three cells of a row are consecutive in the sorted items: one range, not three.
     needed = 0
     spanx = ti.min(3, ncx)
     spany = ti.min(3, ncy)
@@ -117,22 +130,22 @@ def build_half_list(x: ti.template(), image: ti.template(), x_ref: ti.template()
         cy = ci // ncx
         cnt = 0
         xi = vec2(x[2 * i], x[2 * i + 1])
+        ri = radius[i]
         for oy in range(spany):
             ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
-            for ox in range(spanx):
-                nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
-                c = ny * ncx + nx
-                for p in range(cell_start[c], cell_start[c + 1]):
-                    j = cell_items[p]
-                    if j > i:
-                        d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
-                        cut = radius[i] + radius[j] + skin
-                        if d.dot(d) <= cut * cut:
-                            if cnt < cap:
-                                new_j[i * cap + cnt] = j
-                                new_hist[2 * (i * cap + cnt)] = 0.0
-                                new_hist[2 * (i * cap + cnt) + 1] = 0.0
-                            cnt += 1
+            if ncx >= 3 and cx >= 1 and cx <= ncx - 2:
+                row = ny * ncx + cx - 1
+                for p in range(cell_start[row], cell_start[row + 3]):
+                    cnt = _consider(i, cell_items[p], xi, ri, skin, cnt, x, radius, new_j, cap, lx, ly)
+            else:
+                for ox in range(spanx):
+                    nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
+                    c = ny * ncx + nx
+                    for p in range(cell_start[c], cell_start[c + 1]):
+                        cnt = _consider(i, cell_items[p], xi, ri, skin, cnt, x, radius, new_j, cap, lx, ly)
+        for k in range(ti.min(cnt, cap)):
+            new_hist[2 * (i * cap + k)] = 0.0
+            new_hist[2 * (i * cap + k) + 1] = 0.0
         new_count[i] = cnt
         needed = ti.max(needed, cnt)
     overflow = 0
