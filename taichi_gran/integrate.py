@@ -62,8 +62,9 @@ def pair_forces(x: ti.template(), v: ti.template(), w: ti.template(), f: ti.temp
     2. over the touching pairs: the pair law, +F on i and −F on j.
 
     Every f[i] sees the same operations in the same order as in one nested loop over the
-    list (serial: deterministic); entries that are not candidates do not touch and add nothing. The entries of owners lo..hi−1 lie at lo·cap .. hi·cap,
-    so their contact list fits there. With ``spill`` (static; the split structure,
+    list (serial: deterministic); entries that are not candidates do not touch and add
+    nothing. The entries of owners lo..hi−1 lie at lo·cap .. hi·cap, so their contact
+    list fits there. With ``spill`` (static; the split structure,
     :mod:`taichi_gran.integrate_split`) the reactions on partners j ≥ hi, which another
     thread owns, go to this thread's own buffers ``g``/``g_tq`` at offset ``gbase``.
     Errors are recorded in ``stats`` at the slots ``sb`` + ST_*.
@@ -215,13 +216,15 @@ def advance_particles(lo, hi, x: ti.template(), x_ref: ti.template(), v: ti.temp
                       f: ti.template(), tq: ti.template(), mass: ti.template(), hdtm: ti.template(),
                       hdti: ti.template(), drag: ti.template(), driven: ti.template(), plate_on: ti.template(),
                       plate_hist: ti.template(), x_cand: ti.template(), params: ti.template(),
-                      stats: ti.template(), sb, fy, dt, trig, ctrig, vmax2, step, next_kick, friction: ti.template(), use_drag: ti.template(),
-                      use_drive: ti.template(), use_plate: ti.template(), method: ti.template()) -> ti.i32:
+                      stats: ti.template(), sb, fy, dt, trig, ctrig, vmax2, step, next_kick,
+                      friction: ti.template(), use_drag: ti.template(), use_drive: ti.template(),
+                      use_plate: ti.template(), method: ti.template()) -> ti.i32:
     """Particles lo ≤ i < hi after the pair forces: drag, plate, drive, second half kick and the
     blow-up checks (recorded in ``stats`` at ``sb`` + ST_*); with ``next_kick`` also the next
     step's first kick and drift in the same pass (one sweep over the particle arrays instead of
-    two; each particle sees the same operations in the same order). Returns 1 if a particle
-    then moved more than skin/2 since the last build.
+    two; each particle sees the same operations in the same order). Returns flags: a particle
+    then moved more than skin/2 since the last build (bit 1) or more than the candidate skin / 2
+    since the candidates were gathered (bit 2), as :func:`moved_flags`.
     """
     moved = 0
     for i in range(lo, hi):
@@ -250,26 +253,63 @@ def moved_flags(i, x: ti.template(), x_ref: ti.template(), x_cand: ti.template()
     return ti.cast(dx * dx + dy * dy > trig, ti.i32) | (ti.cast(cx * cx + cy * cy > ctrig, ti.i32) << 1)
 
 
+@ti.func
+def step_thresholds(params: ti.template()):
+    """(Δt, (skin/2)², (candidate skin/2)², v_max²): the per-step limits, from ``params``."""
+    return (params[P_DT], 0.25 * params[P_SKIN] * params[P_SKIN], 0.25 * params[P_CSKIN] * params[P_CSKIN],
+            params[P_VMAX] * params[P_VMAX])
+
+
+@ti.func
+def kick_range(lo, hi, x: ti.template(), x_ref: ti.template(), x_cand: ti.template(), v: ti.template(),
+               w: ti.template(), f: ti.template(), tq: ti.template(), hdtm: ti.template(), hdti: ti.template(), dt,
+               trig, ctrig, friction: ti.template(), method: ti.template()) -> ti.i32:
+    """First kick and drift of particles lo ≤ i < hi; returns their :func:`moved_flags`, or-ed."""
+    moved = 0
+    for i in range(lo, hi):
+        kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
+        moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
+    return moved
+
+
+@ti.func
+def rebuild_list(x: ti.template(), image: ti.template(), x_ref: ti.template(), radius: ti.template(),
+                 mass: ti.template(), nb_count: ti.template(), nb_j: ti.template(), nb_hist: ti.template(),
+                 nb_meff: ti.template(), new_count: ti.template(), new_j: ti.template(), new_hist: ti.template(),
+                 cell_start: ti.template(), cell_cursor: ti.template(), cell_items: ti.template(),
+                 cell_of: ti.template(), params: ti.template(), stats: ti.template(), sb, step, n, cap, ncx,
+                 ncy) -> ti.i32:
+    """Rebuild the list (:func:`taichi_gran.neighbours.build_half_list`) and count it in ``stats``
+    (slots ``sb`` + ST_*); on overflow record the capacity needed and return 1."""
+    needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
+                             new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap, params[P_LX],
+                             params[P_LY], params[P_SKIN], ncx, ncy)
+    overflow = 0
+    if needed > 0:
+        stats[sb + ST_ERROR] = ERR_OVERFLOW
+        stats[sb + ST_NEEDED] = needed
+        stats[sb + ST_ERR_STEP] = step
+        overflow = 1
+    else:
+        stats[sb + ST_REBUILDS] = stats[sb + ST_REBUILDS] + 1
+    return overflow
+
+
 @ti.kernel
 def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd, mass: nd,
                  drag: nd, driven: nd, plate_on: nd, plate_hist: nd,
                  nb_count: nd, nb_j: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_j: nd, new_hist: nd,
                  cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, cand: nd, x_cand: nd, touching: nd,
-                 touching_geom: nd, params: nd, stats: nd, cap: ti.i32, step0: ti.i64, dt64: ti.f64, F0: ti.f64, omega: ti.f64,
-                 Fc: ti.f64, ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
+                 touching_geom: nd, params: nd, stats: nd, cap: ti.i32, step0: ti.i64, dt64: ti.f64, F0: ti.f64,
+                 omega: ti.f64, Fc: ti.f64, ncx: ti.i32, ncy: ti.i32, friction: ti.template(), use_drag: ti.template(),
                  use_drive: ti.template(), use_plate: ti.template()):
     """LAMMPS ``Verlet::setup``: build the list and compute forces at (x_n, v_n), no history increment."""
     n = radius.shape[0]
     ti.loop_config(serialize=True)
     for _ in range(1):
-        needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
-                                 new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap, params[P_LX],
-                                 params[P_LY], params[P_SKIN], ncx, ncy)
-        if needed > 0:
-            stats[ST_ERROR] = ERR_OVERFLOW
-            stats[ST_NEEDED] = needed
-        else:
-            stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
+        if not rebuild_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
+                            new_hist, cell_start, cell_cursor, cell_items, cell_of, params, stats, 0, step0, n, cap,
+                            ncx, ncy):
             for i in range(n):
                 f[2 * i] = 0.0
                 f[2 * i + 1] = 0.0
@@ -301,10 +341,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
     ``dtirotate``. ``method`` selects the integrator (see :func:`kick_drift`).
     """
     n = radius.shape[0]
-    dt = params[P_DT]
-    trig = 0.25 * params[P_SKIN] * params[P_SKIN]
-    ctrig = 0.25 * params[P_CSKIN] * params[P_CSKIN]
-    vmax2 = params[P_VMAX] * params[P_VMAX]
+    dt, trig, ctrig, vmax2 = step_thresholds(params)
     ti.loop_config(serialize=True)
     for _ in range(1):
         cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, 0, n, cap, params[P_LX], params[P_LY],
@@ -312,27 +349,15 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
         # 1. first half kick and drift of the first step; track the largest displacements since the
         # build and since the candidates were gathered. The later first kicks share a pass with the
         # previous step's second kick (below).
-        moved = 0
-        for i in range(n):
-            kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
-            moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
+        moved = kick_range(0, n, x, x_ref, x_cand, v, w, f, tq, hdtm, hdti, dt, trig, ctrig, friction, method)
         for s in range(nsteps):
             step = step0 + s + 1
             # 2. neighbour list
-            overflow = 0
             if moved & 1:
-                needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count,
-                                         new_j, new_hist, cell_start, cell_cursor, cell_items, cell_of, n, cap,
-                                         params[P_LX], params[P_LY], params[P_SKIN], ncx, ncy)
-                if needed > 0:
-                    stats[ST_ERROR] = ERR_OVERFLOW
-                    stats[ST_NEEDED] = needed
-                    stats[ST_ERR_STEP] = step
-                    overflow = 1
-                else:
-                    stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
-            if overflow:
-                break
+                if rebuild_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count, new_j,
+                                new_hist, cell_start, cell_cursor, cell_items, cell_of, params, stats, 0, step, n,
+                                cap, ncx, ncy):
+                    break
             if moved:  # a new list, or a particle moved more than half the candidate skin
                 cand_end = gather_candidates(x, radius, nb_count, nb_j, cand, x_cand, 0, n, cap, params[P_LX],
                                              params[P_LY], params[P_CSKIN])
@@ -348,9 +373,8 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
             if ti.static(use_tracers):  # they sample the state between the second and the next first kick
                 store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, 0, n)
                 if s + 1 < nsteps:
-                    for i in range(n):
-                        kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
-                        moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
+                    moved |= kick_range(0, n, x, x_ref, x_cand, v, w, f, tq, hdtm, hdti, dt, trig, ctrig, friction,
+                                        method)
             stats[ST_STEPS] = s + 1
             if stats[ST_ERROR] != ERR_NONE:
                 break

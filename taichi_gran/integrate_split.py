@@ -33,10 +33,9 @@ iterations with ``block_dim = BLOCK``; only the first iteration of each block wo
 
 import taichi as ti
 
-from .integrate import (ERR_NONE, ERR_OVERFLOW, P_CSKIN, P_DT, P_LX, P_LY, P_SKIN, P_VMAX, ST_ERR_STEP, ST_ERROR,
-                        ST_NEEDED, ST_REBUILDS, ST_STEPS, advance_particles, drive_force, kick_drift, moved_flags,
-                        pair_forces, store_tracers)
-from .neighbours import build_half_list, gather_candidates, min_image
+from .integrate import (ERR_NONE, ERR_OVERFLOW, P_CSKIN, P_LX, P_LY, ST_ERROR, ST_STEPS, advance_particles,
+                        drive_force, kick_range, pair_forces, rebuild_list, step_thresholds, store_tracers)
+from .neighbours import gather_candidates, min_image
 
 vec2 = ti.math.vec2
 BLOCK = 1024
@@ -142,14 +141,11 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     ``spill`` (2·parts·n) and ``spill_tq`` (parts·n) hold thread p's reactions on later
     threads' particles at offset p·n, for the particles listed in ``targets`` (parts·n) /
     ``n_targets`` (parts); ``mark`` (n) is scratch (the work model, spill marks); ``pstats``
-    holds each thread's stats (ST_* slots at p·N_STATS); ``sync`` must be zero on entry. Arguments otherwise as
-    :func:`taichi_gran.integrate.advance`.
+    holds each thread's stats (ST_* slots at p·N_STATS); ``sync`` must be zero on entry.
+    Arguments otherwise as :func:`taichi_gran.integrate.advance`.
     """
     n = radius.shape[0]
-    dt = params[P_DT]
-    trig = 0.25 * params[P_SKIN] * params[P_SKIN]
-    ctrig = 0.25 * params[P_CSKIN] * params[P_CSKIN]
-    vmax2 = params[P_VMAX] * params[P_VMAX]
+    dt, trig, ctrig, vmax2 = step_thresholds(params)
     ti.loop_config(block_dim=BLOCK)
     for t in range(parts * BLOCK):
         if t % BLOCK == 0:
@@ -168,10 +164,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             arrived += parts  # the gathers read partners' positions: no thread may drift before all are done
             aborted = barrier(sync, arrived, spin_limit)
             # 1. kick and drift of the first step; the later ones share a pass with phase 4
-            moved = 0
-            for i in range(bounds[p], bounds[p + 1]):
-                kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
-                moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
+            moved = kick_range(bounds[p], bounds[p + 1], x, x_ref, x_cand, v, w, f, tq, hdtm, hdti, dt, trig, ctrig,
+                               friction, method)
             for s in range(nsteps):
                 if aborted:
                     break
@@ -196,17 +190,11 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                     moved_any |= sync[SYNC_FLAGS + q]
                 if moved_any & 1:
                     if p == 0:
-                        needed = build_half_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff,
-                                                 new_count, new_j, new_hist, cell_start, cell_cursor, cell_items,
-                                                 cell_of, n, cap, params[P_LX], params[P_LY], params[P_SKIN],
-                                                 ncx, ncy)
-                        if needed > 0:
-                            pstats[ST_ERROR] = ERR_OVERFLOW
-                            pstats[ST_NEEDED] = needed
-                            pstats[ST_ERR_STEP] = step
-                        else:
-                            pstats[ST_REBUILDS] = pstats[ST_REBUILDS] + 1
-                            cut_ranges(x_ref, radius, nb_count, nb_j, mark, bounds, n, parts, cap, params[P_LX], params[P_LY])
+                        if not rebuild_list(x, image, x_ref, radius, mass, nb_count, nb_j, nb_hist, nb_meff, new_count,
+                                            new_j, new_hist, cell_start, cell_cursor, cell_items, cell_of, params,
+                                            pstats, 0, step, n, cap, ncx, ncy):
+                            cut_ranges(x_ref, radius, nb_count, nb_j, mark, bounds, n, parts, cap, params[P_LX],
+                                       params[P_LY])
                             find_spill_targets(nb_count, nb_j, bounds, targets, n_targets, mark, n, parts, cap)
                     arrived += parts
                     aborted = barrier(sync, arrived, spin_limit)
@@ -249,9 +237,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 if ti.static(use_tracers):  # each thread stores the tracers it owns, then kicks
                     store_tracers(x, image, v, tracer_ids, tracer_buf, params, s, lo, hi)
                     if s + 1 < nsteps:
-                        for i in range(lo, hi):
-                            kick_drift(i, x, x_ref, v, w, f, tq, hdtm, hdti, dt, friction, method)
-                            moved |= moved_flags(i, x, x_ref, x_cand, trig, ctrig)
+                        moved |= kick_range(lo, hi, x, x_ref, x_cand, v, w, f, tq, hdtm, hdti, dt, trig, ctrig,
+                                            friction, method)
                 # no barrier here: the next step's kicks touch only own particles, and its first
                 # barrier publishes this flag (written only here, read only after that barrier)
                 sync[SYNC_FLAGS + parts + p] = ti.cast(pstats[sb + ST_ERROR] != ERR_NONE, ti.i32)

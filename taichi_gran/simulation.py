@@ -73,6 +73,7 @@ class Simulation:
         if bad:
             raise SceneError(f"output.tracers = {tracers}: ids {bad} do not exist (N = {st.n})")
         self._tracer_ids = np.asarray(tracers, dtype=np.int64)
+        self._split_failed = False  # a split barrier timed out once: stay serial
         self._prepare()
         self.rebuilds = 0
         self.wall_time = 0.0
@@ -147,7 +148,7 @@ class Simulation:
         structure = sc["engine"]["structure"]
         self.structure = structure if structure != "auto" else ("serial" if sc["engine"]["arch"] == "cpu"
                                                                  else "parallel")
-        if self.structure == "split" and getattr(self, "_split_failed", False):
+        if self.structure == "split" and self._split_failed:
             self.structure = "serial"
         if self.structure == "split":
             self._prepare_split()
@@ -330,7 +331,7 @@ class Simulation:
     def advance(self, nsteps: int, tracer_buf: np.ndarray | None = None) -> None:
         """Advance ``nsteps`` steps (one kernel launch on the serial and split structures, one per step
         on the parallel one), growing the contact-history table and rerunning if it overflows."""
-        st, f = self.state, self.flags
+        st = self.state
         if not st.forces_valid:
             self.setup()
         use_tr = int(tracer_buf is not None)
@@ -341,27 +342,14 @@ class Simulation:
             self._reset_stats()
             t0 = time.perf_counter()
             a = self._to_device()
-            if self.structure == "split" and not self._advance_split(a, nsteps, tr_ids, buf, use_tr):
+            if not self._launch(a, nsteps, tr_ids, buf, use_tr):  # a split barrier timed out
                 st.restore(snap)
                 warnings.warn("engine.structure 'split': the threads did not all start (or the machine is "
                               "oversubscribed); this simulation continues on the serial structure",
                               RuntimeWarning, stacklevel=2)
-                self.structure = "serial"
                 self._split_failed = True
+                self.structure = "serial"
                 continue
-            if self.structure == "split":
-                pass
-            elif self.structure == "parallel":
-                for s in range(int(nsteps)):
-                    self._step_parallel(a, st.step + s + 1, 0)
-                    if use_tr:
-                        P.record_tracers(a["x"], a["image"], a["v"], tr_ids, buf.reshape(-1), a["params"], s)
-            else:
-                K.advance(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"],
-                          a["plate_hist"], *self._list_args(a), tr_ids, buf.reshape(-1), a["params"], a["stats"],
-                          st.capacity, st.step, int(nsteps), self.dt, self._F0, self._omega, self._Fc,
-                          self._ncx, self._ncy, f["friction"], f["use_drag"], f["use_drive"], f["use_plate"],
-                          use_tr, self._method)
             self._from_device(a)
             self.wall_time += time.perf_counter() - t0
             if self._stats[K.ST_ERROR] == K.ERR_OVERFLOW:
@@ -373,6 +361,23 @@ class Simulation:
         st.step += done
         self.rebuilds += int(self._stats[K.ST_REBUILDS])
         self._raise_on_error(done)
+
+    def _launch(self, a, nsteps, tr_ids, buf, use_tr) -> bool:
+        """Run ``nsteps`` steps on the current structure; False if the split structure gave up."""
+        st, f = self.state, self.flags
+        if self.structure == "split":
+            return self._advance_split(a, nsteps, tr_ids, buf, use_tr)
+        if self.structure == "parallel":
+            for s in range(int(nsteps)):
+                self._step_parallel(a, st.step + s + 1, 0)
+                if use_tr:
+                    P.record_tracers(a["x"], a["image"], a["v"], tr_ids, buf.reshape(-1), a["params"], s)
+            return True
+        K.advance(*self._serial_args(a), a["hdtm"], a["hdti"], a["drag"], a["driven"], a["plate_on"], a["plate_hist"],
+                  *self._list_args(a), tr_ids, buf.reshape(-1), a["params"], a["stats"], st.capacity, st.step,
+                  int(nsteps), self.dt, self._F0, self._omega, self._Fc, self._ncx, self._ncy, f["friction"],
+                  f["use_drag"], f["use_drive"], f["use_plate"], use_tr, self._method)
+        return True
 
     def _raise_on_error(self, done):
         code = int(self._stats[K.ST_ERROR])
