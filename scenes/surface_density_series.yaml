@@ -2,8 +2,9 @@
 # for a series of packing fractions around the absorbing transition φ* ≈ 0.80. This file is the φ = 0.80
 # point; the series is a sweep:
 #   taichi-gran sweep scenes/surface_density_series.yaml \
-#       --set system.phi=0.77,0.78,0.79,0.795,0.80,0.805,0.81,0.82,0.83,0.84 --out runs/fig9
-#   taichi-gran plot fig9 runs/fig9/*.h5 --out fig9.png ; taichi-gran plot fig10 runs/fig9/*.h5 --out fig10.png
+#       --set system.phi=0.77,0.795,0.80,0.805,0.83 --out runs/reproduce/fig9
+#   (a second seed near phi*: --set system.phi=0.795,0.80,0.805 --set system.seed=2 --out runs/reproduce/fig9_seed2)
+#   or: taichi-gran reproduce fig9 (also fig8 and fig10)
 # F0 = 4 μ_s m_s g = 2.0944 (see surface_fig8_phi0795.yaml).
 name: surface_density_series
 system: {n: 2500, phi: 0.80, seed: 1}
@@ -13,4 +14,4 @@ species:
 contact: {kn: 1000.0, gamma_n: 0.5, gamma_t: 0.0, mu: 0.0}
 plate: {kn: 1000.0, gamma_n: 100.0, gamma_t: 5.0, mu: 1.0, g: 1.0}
 drive: {F0: 2.094395}
-output: {cycles: 3000}
+output: {cycles: 1000}

@@ -12,4 +12,4 @@ species:
 contact: {kn: 1000.0, gamma_n: 0.5, gamma_t: 0.0, mu: 0.0}
 drive: {F0: 50.0}
 integration: {dt: 0.001, skin: 0.3}
-output: {cycles: 1000, tracers: [0, 1, 2, 1250, 1251]}
+output: {cycles: 3000, tracers: [0, 1, 2, 1250, 1251]}

@@ -16,12 +16,21 @@ Quantities (x_i is the coordinate of particle i perpendicular to the driving, by
 * the directional structure factor S(q_x = 0, q_y) of Fig. 7 (:class:`StructureFactor`).
 
 The classes follow freud's style: parameters go to the constructor, ``compute(...)`` returns
-``self``, results are read-only properties. Why not freud itself: ``freud.msd.MSD`` computes
-the windowed (time-origin averaged) MSD, i.e. Δ_s²(m), but not the aging Δ²(n, m) at fixed
-origin n that Eq. (2) needs, and it has no per-coordinate (x only) MSD; its structure factors
-are isotropic |q| averages, not the 2D directional S(0, q_y) on the box's reciprocal lattice.
-The few lines needed here are cheaper than the dependency (and freud has no wheels for every
-platform Taichi runs on).
+``self``, results are read-only properties. Why not freud itself (measured against freud 3.4):
+its windowed MSD (``freud.msd.MSD``, ``mode="window"``, the FFT form of Δ_s²(m)) converts the
+positions to float32 and does not centre them before the S1 − 2 S2 subtraction, so the
+cancellation error scales with the positions (up to the box size, tens of d) while the
+inter-cycle displacements are a small fraction of d. On x of float64 run frames its Δ_s²(1)
+was 16–19 % off on the quickstart run (N = 400, L = 24, 50 cycles) and 5 % (all 31 frames)
+to 490 % (the default window, frames 15–30) off on 30 cycles of ``viscous_phi082_mu1``
+(N = 2500, L = 60); the median over all lags was 0.4–11 % off. Given centred positions it
+agrees to its float32 precision (≤ 3·10⁻⁶; ``tests/test_analysis_freud.py`` checks that
+where freud is installed). Its ``mode="direct"`` on ``frames[n:]`` does give the aging Δ²(n, m) (≤ 10⁻⁵).
+Its structure factors are isotropic |k| averages (``StaticStructureFactorDebye`` takes 2D
+boxes, ``StaticStructureFactorDirect`` refuses them) and its directional
+``DiffractionPattern`` takes cubic boxes only, so none gives the directional S(0, q_y) on
+the box's reciprocal lattice of Fig. 7. So the few lines needed here (in float64, centred)
+are kept instead of the dependency.
 
 :func:`read_run` reads a run file, :func:`analyze_file` computes everything and stores it in
 the file's ``/analysis`` group (:func:`load_analysis` reads it back).
@@ -38,6 +47,8 @@ from typing import Any, Sequence
 import h5py
 import numpy as np
 import scipy.fft as _sfft
+
+from .storage import RunFileError, free_bytes, read_tracers, recorded_frames
 
 __all__ = [
     "AnalysisError",
@@ -206,6 +217,10 @@ def _read_meta(f: h5py.File, path: str) -> dict:
     # A run still being written may have a frame dataset longer than its step/time datasets
     # (or vice versa) for a moment: analyse only complete frames.
     nf = min(pos.shape[0], step.shape[0], time.shape[0])
+    try:  # a file that records its frames must hold them (older files are used unverified)
+        nf = min(nf, recorded_frames(f, path))
+    except RunFileError as exc:
+        raise AnalysisError(str(exc)) from None
     if species.shape != (n,) or radius.shape != (n,):
         raise AnalysisError(f"{path}: species/radius shapes {species.shape}/{radius.shape} do not match N = {n}")
     spf = params.attrs.get("steps_per_frame", None)
@@ -228,22 +243,28 @@ def _read_meta(f: h5py.File, path: str) -> dict:
 
 
 def _read_tracers(f: h5py.File) -> dict | None:
-    if "/observables/tracers" not in f:
-        return None
-    g = f["/observables/tracers"]
-    out = {k: np.asarray(g[k][()]) for k in ("id", "step", "time", "position", "velocity") if k in g}
-    if "position" not in out or "id" not in out:
-        return None
-    ns = out["position"].shape[0]
-    for k in ("step", "time", "velocity"):
-        if k in out:
-            ns = min(ns, out[k].shape[0])
-    for k in ("step", "time", "position", "velocity"):
-        if k in out:
-            out[k] = out[k][:ns]
-    return out
+    """The tracer samples, from ``/particles/tracers`` or (older files) ``/observables/tracers``,
+    cut to the samples the writer recorded (:func:`taichi_gran.storage.read_tracers`)."""
+    return read_tracers(f)
 
 
+def _names_damage(read):
+    """Decorate a reader: an HDF5 read that fails (a Fletcher-32 checksum, a damaged chunk) becomes
+    an AnalysisError naming the file, instead of h5py's OSError from deep inside an analysis."""
+    import functools
+
+    @functools.wraps(read)
+    def checked(path, *args, **kwargs):
+        try:
+            return read(path, *args, **kwargs)
+        except OSError as exc:
+            why = "checksum mismatch (the data are damaged)" if "filter" in str(exc) else str(exc).splitlines()[0]
+            raise AnalysisError(f"{os.fspath(path)}: cannot read the frames: {why}") from None
+
+    return checked
+
+
+@_names_damage
 def read_run(path: str | os.PathLike, load_frames: bool = True) -> RunData:
     """Read a run file written by ``taichi_gran.storage``.
 
@@ -1293,6 +1314,7 @@ def _log_frames(n: int, count: int) -> list[int]:
     return [int(i) for i in g]
 
 
+@_names_damage
 def compute_analysis(
     path: str | os.PathLike,
     transient: int | None = None,
@@ -1456,8 +1478,14 @@ def write_analysis(path: str | os.PathLike, results: dict) -> None:
     file is opened in append mode only for this write.
     """
     path = os.fspath(path)
+    need = 2 * _results_bytes(results) + 65536  # raw data plus HDF5 bookkeeping, with room to spare
+    free = free_bytes(os.path.dirname(os.path.abspath(path)))
+    if free < need:  # a write that fails half-way could damage the run file's metadata
+        raise AnalysisError(f"{path}: not enough free space to store the /analysis group (it needs about "
+                            f"{need / 2**20:.3g} MiB, {free / 2**20:.3g} MiB free); the file was not changed")
     try:
-        f = h5py.File(path, "a")
+        # no raw-data chunk cache: a failed write fails here, not later in a destructor
+        f = h5py.File(path, "a", rdcc_nbytes=0)
     except OSError as exc:
         raise AnalysisError(
             f"{path}: cannot open for writing the /analysis group ({exc}); is the run still being "
@@ -1466,7 +1494,24 @@ def write_analysis(path: str | os.PathLike, results: dict) -> None:
     with f:
         if "analysis" in f:
             del f["analysis"]
-        _write_group(f.create_group("analysis"), results)
+        try:
+            _write_group(f.create_group("analysis"), results)
+            f.flush()
+        except OSError as exc:
+            if "analysis" in f:  # no half-written analysis: the frames stay as they were
+                del f["analysis"]
+            raise AnalysisError(f"{path}: cannot write the /analysis group: {exc}") from None
+
+
+def _results_bytes(results: dict) -> int:
+    """Bytes of the arrays in a nested results mapping (what :func:`write_analysis` stores)."""
+    total = 0
+    for key, val in results.items():
+        if isinstance(val, dict):
+            total += _results_bytes(val)
+        elif key != "attrs":
+            total += int(np.asarray(val).nbytes)
+    return total
 
 
 def _read_group(g: h5py.Group) -> dict:

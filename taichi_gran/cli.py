@@ -1,14 +1,46 @@
-"""Command line: ``taichi-gran run | resume | analyze | plot | render | sweep``.
+"""Command line: ``taichi-gran run | resume | analyze | plot | render | sweep | scenes | export``.
 
 Every user error (bad scene, missing file, bad option value) ends with one clear message
 on stderr and exit status 2, never a traceback; a numerical blow-up exits with status 3
-after the file has been closed with every frame written before it.
+after the file has been closed with every frame written before it; a failed write of the run
+file (disk full, quota, I/O error) exits with status 4; SIGINT, SIGTERM and SIGHUP stop a run
+with a checkpoint and exit with 128 + the signal number (130, 143, 129).
 """
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
+
+log = logging.getLogger("taichi_gran")
+
+
+def version_text() -> str:
+    """str: package, Python and Taichi versions and the Taichi backend, without importing Taichi."""
+    import platform
+    from importlib import metadata
+
+    from . import __version__
+
+    try:
+        taichi = metadata.version("taichi")
+    except metadata.PackageNotFoundError:
+        taichi = "not installed"
+    return (f"taichi-gran {__version__} (Python {platform.python_version()}, Taichi {taichi}; backend: "
+            f"Taichi's CPU backend (LLVM, {platform.machine()}) unless a scene sets engine.arch: gpu "
+            "(CUDA, Vulkan or Metal, whichever Taichi finds when it starts))")
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print :func:`version_text` (computed only when asked) and exit."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
 
 
 def _engine_overrides(args) -> dict:
@@ -18,16 +50,17 @@ def _engine_overrides(args) -> dict:
 
 def _run(args) -> int:
     from .scene import Scene
+    from .shipped_scenes import resolve_scene_path
     from .simulation import Simulation
+    from .storage import run_file_path
 
-    scene = Scene.from_yaml(args.scene)
+    scene = Scene.from_yaml(resolve_scene_path(args.scene))
     engine = _engine_overrides(args)
     if engine:
         scene = scene.replace(engine=engine)
     if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
-    name = scene["output"]["file"] or f"{scene['name']}.h5"
-    out = Path(args.out) / name if args.out else Path(name if Path(name).is_absolute() else Path("runs") / name)
+    out = run_file_path(scene, args.out)  # refuses an output.file outside --out
     sim = Simulation(scene)
     cycles = scene["output"]["cycles"] if args.cycles is None else args.cycles
     print(f"taichi-gran: {scene['name']}: N = {sim.state.n}, box {sim.state.box[0]:.4g} x {sim.state.box[1]:.4g}, "
@@ -41,13 +74,21 @@ def _run(args) -> int:
 
 
 def _resume(args) -> int:
+    """Continue from the checkpoint: ``--cycles N`` more cycles, or (without it) up to the scene's
+    ``output.cycles`` in all, so that a batch script can always say ``resume || run``."""
     from .simulation import Simulation
 
-    if args.cycles < 0:
+    if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     sim = Simulation.from_checkpoint(args.run, engine=_engine_overrides(args))
-    sim.run(cycles=args.cycles, out=args.run, append=True, progress=not args.quiet)
-    print(f"taichi-gran: resumed {args.run} to step {sim.state.step}", file=sys.stderr)
+    spc = sim.scene.steps_per_cycle
+    if args.cycles is not None:
+        steps = args.cycles * spc
+    else:
+        steps = max(0, sim.scene["output"]["cycles"] * spc - sim.state.step)
+    sim.run(steps=steps, out=args.run, append=True, progress=not args.quiet)
+    print(f"taichi-gran: resumed {args.run} to step {sim.state.step} (cycle {sim.state.step / spc:g})",
+          file=sys.stderr)
     return 0
 
 
@@ -85,18 +126,49 @@ def _render(args) -> int:
 
 
 def _sweep(args) -> int:
+    from .shipped_scenes import resolve_scene_path
     from .sweep import sweep_from_cli
 
-    return sweep_from_cli(args)
+    args.scene = str(resolve_scene_path(args.scene))
+    return sweep_from_cli(args, emit=lambda line: print(line, flush=True))
+
+
+def _scenes(args) -> int:
+    from .shipped_scenes import copy_scene, describe, shipped_scenes
+
+    if args.action == "copy":
+        if args.name is None:
+            raise ValueError("scenes copy: give the NAME of a shipped scene (taichi-gran scenes lists them)")
+        out = copy_scene(args.name, args.dir, overwrite=args.overwrite)
+        log.info("wrote %s", out)
+        return 0
+    if args.name is not None:
+        raise ValueError(f"scenes {args.name}: unexpected argument; use 'taichi-gran scenes' to list, "
+                         "'taichi-gran scenes copy NAME [DIR]' to copy one")
+    scenes = shipped_scenes()
+    width = max((len(name) for name in scenes), default=0)
+    for name, resource in scenes.items():
+        print(f"{name:<{width}}  {describe(resource)}")
+    return 0
+
+
+def _export(args) -> int:
+    from .export import export_run
+
+    out, count = export_run(args.run, args.format, args.out, frames=args.frames)
+    log.info("wrote %d frame%s of %s to %s (%s)", count, "" if count == 1 else "s", args.run, out, args.format)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="taichi-gran", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action=_VersionAction, help="show the package, Taichi and backend versions and exit")
     p.add_argument("--debug", action="store_true", help="show the Python traceback of an unexpected error")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scene file and write one HDF5 run file")
-    r.add_argument("scene", help="scene YAML file")
+    r.add_argument("scene", help="scene YAML file, or the name of a shipped scene (taichi-gran scenes lists them); "
+                                 "a file of that name wins")
     r.add_argument("--out", help="output folder (default: runs/); the file is <scene name>.h5")
     r.add_argument("--cycles", type=int, help="driving periods to run (default: the scene's output.cycles)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing run file")
@@ -104,8 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_run)
 
     rs = sub.add_parser("resume", help="continue a run file from its checkpoint (bit-identical)")
-    rs.add_argument("run")
-    rs.add_argument("--cycles", type=int, required=True)
+    rs.add_argument("run", help="run file (.h5) with a checkpoint; frames are appended to it")
+    rs.add_argument("--cycles", type=int, help="driving periods to add (default: up to the scene's output.cycles "
+                                               "in all; nothing to do if the run has them)")
     rs.add_argument("--quiet", action="store_true")
     rs.set_defaults(func=_resume)
     for q in (r, rs):
@@ -114,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--threads", type=int, help="override engine.threads")
 
     a = sub.add_parser("analyze", help="MSD, activity, S(q), OP and tau of run files (stored in /analysis)")
-    a.add_argument("runs", nargs="+")
+    a.add_argument("runs", nargs="+", help="run files (.h5); the results go into each file's /analysis group")
     a.add_argument("--transient", type=int,
                    help="frames skipped before the stationary window (= cycles for stroboscopic runs)")
     a.add_argument("--k-max", type=int, help="largest k of q_y = 2 pi k / L_y")
@@ -122,12 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="the paper's figure types as PNG")
     pl.add_argument("kind", help="fig2, fig3, fig4a, fig4bc, fig5, fig7, fig9 or fig10")
-    pl.add_argument("runs", nargs="+")
+    pl.add_argument("runs", nargs="+", help="run files (.h5) to draw (one for fig2, fig3, fig7; several for the rest)")
     pl.add_argument("--out", required=True, help="PNG file")
     pl.set_defaults(func=_plot)
 
     rd = sub.add_parser("render", help="render frames of a run file to a PNG sequence (offscreen)")
-    rd.add_argument("run")
+    rd.add_argument("run", help="run file (.h5)")
     rd.add_argument("--frames", default="all", help="'all', '-1', '0,10,20' or 'start:stop:step'")
     rd.add_argument("--out", default="renders/frames", help="output folder")
     rd.add_argument("--size", type=int, default=1000, help="pixels of the longer box side")
@@ -136,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.set_defaults(func=_render)
 
     sw = sub.add_parser("sweep", help="run a parameter sweep of a scene on a Dask cluster (local by default)")
-    sw.add_argument("scene")
+    sw.add_argument("scene", help="base scene YAML file, or the name of a shipped scene")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,...",
                     help="scene key and values, e.g. system.phi=0.78,0.80 (repeatable: Cartesian product)")
     sw.add_argument("--seeds", type=int, default=1, help="seeds per parameter point")
@@ -146,14 +219,57 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, default=2, help="local cluster workers (one process each)")
     sw.add_argument("--overwrite", action="store_true", help="rerun points whose run file is already complete")
     sw.set_defaults(func=_sweep)
+
+    sc = sub.add_parser("scenes", help="list the shipped scenes, or copy one out for editing")
+    sc.add_argument("action", nargs="?", choices=["list", "copy"], default="list",
+                    help="list (the default): one line per shipped scene; copy: write scene NAME into DIR")
+    sc.add_argument("name", nargs="?", help="the shipped scene to copy (its name as listed, .yaml optional)")
+    sc.add_argument("dir", nargs="?", default=".", help="folder to copy it into (default: the current one)")
+    sc.add_argument("--overwrite", action="store_true", help="replace an existing file in DIR")
+    sc.set_defaults(func=_scenes)
+
+    ex = sub.add_parser("export", help="write frames of a run file as GSD, LAMMPS data, LAMMPS dump or XYZ")
+    ex.add_argument("run", help="run file (.h5)")
+    from .export import FORMATS
+
+    ex.add_argument("--format", required=True, choices=FORMATS,
+                    help="gsd (HOOMD schema, 2D: OVITO, freud, MDAnalysis), lammps-data (one frame, atom_style "
+                         "sphere: LAMMPS read_data, OVITO), lammps-dump (OVITO, VMD) or xyz (extended XYZ)")
+    ex.add_argument("--frames", help="'all', '-1', '0,10,20' or 'start:stop:step' "
+                                     "(default: all; the last frame for lammps-data)")
+    ex.add_argument("--out", required=True, help="output file")
+    ex.set_defaults(func=_export)
+
+    from .reproduce import add_parser as add_reproduce_parser
+
+    add_reproduce_parser(sub)
     return p
+
+
+def _log_to_stderr() -> logging.Handler:
+    """Show the library's log records (``logging.getLogger("taichi_gran")``, INFO and up) on stderr."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("taichi-gran: %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    return handler
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    handler = _log_to_stderr()
+    try:
+        return _dispatch(args)
+    finally:
+        log.removeHandler(handler)
+
+
+def _dispatch(args) -> int:
+    """Run the chosen command; map its errors to one line on stderr and an exit status."""
     try:
         from .scene import SceneError
-        from .simulation import SimulationError
+        from .simulation import RunInterrupted, SimulationError
+        from .storage import RunWriteError
     except (ImportError, KeyboardInterrupt) as e:
         print(f"taichi-gran: cannot start: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
@@ -163,11 +279,18 @@ def main(argv=None) -> int:
     except SimulationError as e:
         print(f"taichi-gran: error: {e}", file=sys.stderr)
         return 3
+    except RunWriteError as e:  # disk full, quota, I/O error: the file keeps its recorded frames
+        print(f"taichi-gran: error: {e}", file=sys.stderr)
+        return 4
+    except RunInterrupted as e:  # SIGINT/SIGTERM/SIGHUP: checkpoint written, status 'interrupted'
+        print(f"taichi-gran: interrupted: {e}", file=sys.stderr)
+        return e.exit_code
     except (SceneError, ValueError, OSError) as e:
         print(f"taichi-gran: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        note = "; the run file says status 'failed: KeyboardInterrupt'" if args.command in ("run", "resume") else ""
+        # (a signal inside the run loop is a RunInterrupted, above; this one came before or after it)
+        note = "; no checkpoint was written" if args.command in ("run", "resume") else ""
         print(f"taichi-gran: interrupted{note}", file=sys.stderr)
         return 130
     except Exception as e:  # a bug or an unforeseen input: one line, the traceback only on request

@@ -1,7 +1,7 @@
 """Contact laws as Taichi functions, shared by every step structure (serial CPU, parallel/GPU).
 
 The pair law is LAMMPS ``pair_style gran/hooke/history`` operation for operation
-(``src/GRANULAR/pair_gran_hooke_history.cpp``; see ``shared/docs/force-law.md``), written
+(``src/GRANULAR/pair_gran_hooke_history.cpp``; see ``docs/force-law.md``), written
 for 2D (z = 0, only ω_z and τ_z), so that our trajectories agree with LAMMPS to round-off.
 For a pair (i, j) with del = x_i − x_j, r = |del|, n = del/r, δ = R_i + R_j − r > 0,
 m_eff = m_i m_j/(m_i + m_j):

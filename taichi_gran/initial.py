@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
-from .scene import Scene, SceneError
+from .scene import Scene, SceneError, check_memory, radius_range
 from .state import State
-from .storage import open_run
+from .storage import frame_fields, missing_field, open_run, recorded_frames
 
 
 def initial_state(scene: Scene) -> State:
@@ -16,8 +17,10 @@ def initial_state(scene: Scene) -> State:
     skin = scene["integration"]["skin"]
     dtype = np.float64 if scene["integration"]["precision"] == "float64" else np.float32
     cap = scene["integration"]["neighbor_capacity"]
-    rmax = max(s["radius"] for s in species)
+    rmax = max(radius_range(s)[1] for s in species)
     cutoff = 2 * rmax + skin
+    if ini["source"] != "packing" and not Path(ini["path"]).is_file():
+        raise SceneError(f"initial.path = {ini['path']!r}: no such file (initial.source is '{ini['source']}')")
     if ini["source"] == "packing":
         from .packing import make_packing
 
@@ -27,7 +30,7 @@ def initial_state(scene: Scene) -> State:
         if min(counts) < 0:
             raise SceneError(f"species fractions {[s['fraction'] for s in species]} do not fit system.n = {n}")
         spec = np.repeat(np.arange(len(species)), counts)
-        radius = np.array([species[k]["radius"] for k in spec], dtype=np.float64)
+        radius = species_radii(species, counts, sysc["seed"])
         density = np.array([species[k]["density"] for k in spec], dtype=np.float64)
         if sysc["box"] is not None:
             box = tuple(sysc["box"])
@@ -48,11 +51,7 @@ def initial_state(scene: Scene) -> State:
         if spec.max() >= len(species):
             raise SceneError(f"initial.path = {ini['path']}: atom type {spec.max() + 1} has no species "
                              f"(the scene defines {len(species)})")
-        for k, s in enumerate(species):
-            rk = d.radius[spec == k]
-            if len(rk) and not np.allclose(rk, s["radius"], rtol=1e-12, atol=0):
-                raise SceneError(f"species[{k}].radius = {s['radius']}: the LAMMPS file has radius "
-                                 f"{rk[0]} for type {k + 1}")
+        _check_radii(species, d.radius, spec, f"the LAMMPS file {ini['path']}", "type", 1)
         box = tuple(float(h - l) for l, h in zip(d.box_lo, d.box_hi))
         x = np.asarray(d.x, np.float64) - np.asarray(d.box_lo)[None, :] if np.any(d.box_lo) else d.x
         image, radius, density = d.image, d.radius, d.density
@@ -60,32 +59,66 @@ def initial_state(scene: Scene) -> State:
     else:
         with open_run(ini["path"]) as h:
             part = h["particles/all"]
-            nf = part["position/value"].shape[0]
+            nf = recorded_frames(h, ini["path"])  # the frames its writer recorded (all, for an older file)
             fr = ini["frame"]
             if not -nf <= fr < nf:
                 raise SceneError(f"initial.frame = {fr}: {ini['path']} has {nf} frames (0..{nf - 1}, or -1)")
+            fr %= nf
             xu = part["position/value"][fr]
-            v, w = part["velocity/value"][fr], part["angular_velocity/value"][fr]
+            if ini["velocity"] == "keep":  # a positions-only run (output.fields) has none to keep
+                for field in ("velocity", "angular_velocity"):
+                    if field not in frame_fields(h):
+                        raise SceneError(missing_field(ini["path"], h, field, "initial.velocity = 'keep'")
+                                         + "; or use initial.velocity: zero")
+                v, w = part["velocity/value"][fr], part["angular_velocity/value"][fr]
+            else:  # replaced by zeros below
+                v, w = None, None
             radius, spec = part["radius"][...], part["species"][...]
             box = tuple(float(b) for b in part["box/edges"][...])
         if spec.max() >= len(species):
             raise SceneError(f"initial.path = {ini['path']}: species {spec.max()} has no entry in the scene")
         density = np.array([species[k]["density"] for k in spec], dtype=np.float64)
-        for k, s in enumerate(species):
-            rk = radius[spec == k]
-            if len(rk) and not np.allclose(rk, s["radius"], rtol=1e-12, atol=0):
-                raise SceneError(f"species[{k}].radius = {s['radius']}: {ini['path']} has radius {rk[0]} "
-                                 f"for species {k}")
+        _check_radii(species, radius, spec, ini["path"], "species", 0)
         L = np.array(box)
         image = np.floor(xu / L).astype(np.int64)
         x = xu - image * L
         over = x >= L  # xu − image·L rounded up onto L: that point belongs to the next image
         image += over
         x = np.where(over, x - L, x)
+    if ini["source"] != "packing":  # (a packing's size was checked with the scene, before packing)
+        check_memory(scene, len(radius), box, f"initial.path = {ini['path']!r}")
     if ini["velocity"] == "zero":
         v, w = np.zeros((len(radius), 2)), np.zeros(len(radius))
     return State.from_id_order(box, x, image, v, w, radius, density, spec, cutoff, dtype=dtype, capacity=cap,
                                skin=skin)
+
+
+def species_radii(species: list, counts: list, seed: int) -> np.ndarray:
+    """Radii species by species (``counts[k]`` disks of species k): the species radius, or draws from its
+    cut Gaussian (``radius_sd`` > 0). The draws use their own stream of ``system.seed``, so adding
+    polydispersity to one species leaves the packing's random stream, and every other species, as it was."""
+    from .packing import gaussian_radii
+
+    rng = np.random.default_rng([seed, 0x7AD11])  # [seed, tag]: independent of the packing's stream
+    return np.concatenate([gaussian_radii(c, s["radius"], s["radius_sd"], s["radius_cut"], rng)
+                           for s, c in zip(species, counts)]).astype(np.float64)
+
+
+def _check_radii(species: list, radius: np.ndarray, spec: np.ndarray, source: str, what: str, base: int) -> None:
+    """The radii of a file must be those the scene's species allow (equal, or inside the Gaussian's cut)."""
+    for k, s in enumerate(species):
+        rk = radius[spec == k]
+        if not len(rk):
+            continue
+        lo, hi = radius_range(s)
+        if s["radius_sd"] == 0:
+            ok, allowed = np.allclose(rk, s["radius"], rtol=1e-12, atol=0), f"{s['radius']}"
+        else:
+            ok, allowed = bool(np.all((rk >= lo * (1 - 1e-12)) & (rk <= hi * (1 + 1e-12)))), f"in [{lo:g}, {hi:g}]"
+        if not ok:
+            bad = rk[0] if s["radius_sd"] == 0 else (rk.min() if rk.min() < lo else rk.max())
+            raise SceneError(f"species[{k}].radius = {s['radius']} (radius_sd {s['radius_sd']}): {source} has "
+                             f"radius {bad} for {what} {k + base}; the scene allows {allowed}")
 
 
 def check_box(box, cutoff: float, scene: Scene) -> None:

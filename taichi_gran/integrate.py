@@ -1,7 +1,7 @@
 """Time integration: many steps per kernel launch, in LAMMPS ``fix nve/sphere`` order.
 
 One step of velocity-Verlet (``Verlet::run`` with ``nve/sphere``, ``viscous``,
-``addforce``, ``enforce2d``; see ``shared/docs/force-law.md``):
+``addforce``, ``enforce2d``; see ``docs/force-law.md``):
 
 1. v += ½Δt f/m;  x += Δt v;  ω += ½Δt τ/I   (I = 0.4 m R²)
 2. if some particle moved more than skin/2 since the last build: wrap, bin, rebuild list
@@ -11,7 +11,7 @@ One step of velocity-Verlet (``Verlet::run`` with ``nve/sphere``, ``viscous``,
 
 The CPU structure runs the whole step serially in one thread, many steps per launch,
 over a half list with Newton's third law: Taichi's launch and thread hand-off costs (tens
-of µs, ``shared/docs/taichi-cpu-notes.md``) would otherwise exceed the step's real work,
+of µs, ``docs/taichi-cpu-notes.md``) would otherwise exceed the step's real work,
 and a serial sum is deterministic. Terms a scene does not use are compiled out with
 ``ti.static`` flags (friction, drag, drive, plate, tracers).
 

@@ -25,8 +25,10 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["LammpsData", "LammpsDataError", "read_data", "write_data"]
 
@@ -52,7 +54,7 @@ class LammpsDataError(ValueError):
         lineno: 1-based line number of the offending line (None if not line-specific).
     """
 
-    def __init__(self, path, lineno, message):
+    def __init__(self, path: str | os.PathLike, lineno: int | None, message: str) -> None:
         self.path = str(path)
         self.lineno = lineno
         where = f"{self.path}, line {lineno}" if lineno is not None else self.path
@@ -91,7 +93,7 @@ class LammpsData:
     box_lo: np.ndarray
     box_hi: np.ndarray
     n_types: int = 0
-    z_bounds: tuple = (-0.5, 0.5)
+    z_bounds: tuple[float, float] = (-0.5, 0.5)
     title: str = ""
     has_velocities: bool = field(default=False)
 
@@ -171,7 +173,7 @@ def _remap(x, lo, hi, image):
     return max(x, lo), image
 
 
-def read_data(path) -> LammpsData:
+def read_data(path: str | os.PathLike) -> LammpsData:
     """Read a 2D ``atom_style sphere`` LAMMPS data file.
 
     Args:
@@ -396,9 +398,12 @@ def _fmt(val) -> str:
     return repr(val)
 
 
-def write_data(path, x, radius=None, box_lo=None, box_hi=None, *, types=None, density=1.0,
-               image=None, v=None, omega=None, ids=None, n_types=None, z_bounds=(-0.5, 0.5),
-               title=None):
+def write_data(path: str | os.PathLike, x: ArrayLike | LammpsData, radius: ArrayLike | None = None,
+               box_lo: ArrayLike | None = None, box_hi: ArrayLike | None = None, *,
+               types: ArrayLike | None = None, density: ArrayLike = 1.0, image: ArrayLike | None = None,
+               v: ArrayLike | None = None, omega: ArrayLike | None = None, ids: ArrayLike | None = None,
+               n_types: int | None = None, z_bounds: Sequence[float] = (-0.5, 0.5),
+               title: str | None = None) -> None:
     """Write a 2D ``atom_style sphere`` LAMMPS data file (readable by LAMMPS ``read_data``).
 
     Either pass a :class:`LammpsData` as ``x`` (all other arguments are then taken from

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Sequence
 
 import numpy as np
 import scipy.sparse as sps
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 __all__ = [
@@ -62,7 +64,7 @@ class PackingError(ValueError):
 
 
 # ----------------------------------------------------------------------------- helpers
-def _check_radius(radius) -> np.ndarray:
+def _check_radius(radius: ArrayLike) -> np.ndarray:
     try:
         r = np.asarray(radius, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -77,7 +79,7 @@ def _check_radius(radius) -> np.ndarray:
     return r
 
 
-def _check_box(box) -> np.ndarray:
+def _check_box(box: ArrayLike) -> np.ndarray:
     try:
         b = np.asarray(box, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -87,7 +89,8 @@ def _check_box(box) -> np.ndarray:
     return b
 
 
-def bidisperse_radii(n: int, radii=(0.5, 0.7), fractions=(0.5, 0.5)):
+def bidisperse_radii(n: int, radii: Sequence[float] = (0.5, 0.7),
+                     fractions: Sequence[float] = (0.5, 0.5)) -> tuple[np.ndarray, np.ndarray]:
     """Radii and species of a polydisperse mixture, listed species by species.
 
     Species ``k`` gets ``round(fractions[k] * n)`` disks (largest remainder, ties to
@@ -127,7 +130,28 @@ def bidisperse_radii(n: int, radii=(0.5, 0.7), fractions=(0.5, 0.5)):
     return rad[species].copy(), species
 
 
-def box_for_phi(radius, phi: float, aspect: float = 1.0) -> tuple[float, float]:
+def gaussian_radii(n: int, mean: float, sd: float, cut: float, rng: np.random.Generator) -> np.ndarray:
+    """``n`` radii from a Gaussian N(mean, sd²) cut at mean ± cut·sd (a polydisperse species).
+
+    Values outside the cut are drawn again (rejection), so the result follows the truncated
+    Gaussian exactly; ``sd = 0`` gives ``n`` copies of ``mean``. Deterministic for a given ``rng``.
+
+    Raises:
+        PackingError: if the cut reaches radius 0 (mean − cut·sd ≤ 0).
+    """
+    if sd == 0:
+        return np.full(n, float(mean))
+    if not (sd > 0 and cut > 0 and mean - cut * sd > 0):
+        raise PackingError(f"radius {mean} +- {cut} x {sd}: the cut Gaussian must stay at radii > 0")
+    r = rng.normal(mean, sd, n)
+    bad = np.abs(r - mean) > cut * sd
+    while np.any(bad):  # P(reject) <= 32 % (cut >= 1), so a handful of passes
+        r[bad] = rng.normal(mean, sd, int(bad.sum()))
+        bad = np.abs(r - mean) > cut * sd
+    return r
+
+
+def box_for_phi(radius: ArrayLike, phi: float, aspect: float = 1.0) -> tuple[float, float]:
     """Box side lengths giving packing fraction ``phi = sum(pi R^2) / (Lx Ly)``.
 
     Args:
@@ -155,7 +179,7 @@ def box_for_phi(radius, phi: float, aspect: float = 1.0) -> tuple[float, float]:
     return lx, float(aspect) * lx
 
 
-def packing_fraction(radius, box) -> float:
+def packing_fraction(radius: ArrayLike, box: ArrayLike) -> float:
     """Packing fraction ``sum(pi R^2) / (Lx Ly)`` of disks ``radius`` in ``box``."""
     r = _check_radius(radius)
     b = _check_box(box)
@@ -168,7 +192,7 @@ def _wrap(x: np.ndarray, box: np.ndarray) -> np.ndarray:
     return np.where(x >= box, x - box, x)
 
 
-def _pairs(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float):
+def _pairs(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (i < j) whose minimum-image distance is < R_i + R_j + reach."""
     n = r.size
     if n <= _BRUTE_FORCE_N:
@@ -185,7 +209,7 @@ def _pairs(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float):
     return i[keep], j[keep]
 
 
-def max_overlap(positions, radius, box, relative: bool = True) -> float:
+def max_overlap(positions: ArrayLike, radius: ArrayLike, box: ArrayLike, relative: bool = True) -> float:
     """Largest pair overlap ``delta_ij = R_i + R_j - r_ij`` (minimum image), or 0.
 
     Args:
@@ -361,8 +385,8 @@ class _Soft:
 
 # ----------------------------------------------------------------------------- main
 def make_packing(
-    radius: np.ndarray,
-    box: tuple[float, float],
+    radius: ArrayLike,
+    box: Sequence[float],
     seed: int,
     overlap_tol: float = 1e-3,
     max_seconds: float | None = None,

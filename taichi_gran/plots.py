@@ -9,14 +9,19 @@ Kinds (for :func:`plot`): ``fig2`` x(t) of a few tracers and their x–y loops; 
 tracer's x–y trajectory over many cycles; ``fig4a`` Δ_s²(m) vs m for several runs (F0);
 ``fig4bc`` velocity of an undriven tracer vs t; ``fig5``/``fig9`` activity A(n) vs n for
 several φ; ``fig7`` S(0, q_y) at several times; ``fig10`` OP and τ vs φ.
+
+Legends of several runs name the figure's own parameter (F0 or φ) and, after it, every
+scene parameter that differs between the runs plotted (:func:`run_labels`), so two runs at
+the same φ that differ in F0 read "φ = 0.775, F0 = 200" and "φ = 0.775, F0 = 50".
 """
 from __future__ import annotations
 
 import os
 import warnings
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
@@ -35,7 +40,12 @@ __all__ = [
     "fig9_activity",
     "fig7_structure_factor",
     "fig10_order_parameter",
+    "differing_parameters",
+    "run_labels",
 ]
+
+#: One run file or several, as the figure functions take them.
+RunPaths = Union[str, os.PathLike, Sequence[Union[str, os.PathLike]]]
 
 _TRACER_HINT = "run the scene with output.tracers set (a list of particle ids) to record tracer data"
 
@@ -45,7 +55,7 @@ _TRACER_HINT = "run the scene with output.tracers set (a list of particle ids) t
 # ------------------------------------------------------------------------------------------
 
 
-def _paths(paths) -> list[str]:
+def _paths(paths: RunPaths) -> list[str]:
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     paths = [os.fspath(p) for p in paths]
@@ -54,7 +64,7 @@ def _paths(paths) -> list[str]:
     return paths
 
 
-def _figure(nrows: int = 1, ncols: int = 1, size=(5.0, 3.8)):
+def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (5.0, 3.8)) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=(size[0] * ncols, size[1] * nrows), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False)
@@ -69,7 +79,7 @@ def _save(fig: Figure, out: str | os.PathLike, dpi: int = 120) -> str:
     return out
 
 
-def _analysis(path: str, **kw) -> dict:
+def _analysis(path: str, **kw: Any) -> dict:
     """The stored /analysis results of a run, or a fresh computation (not written)."""
     try:
         return _an.load_analysis(path)
@@ -79,7 +89,7 @@ def _analysis(path: str, **kw) -> dict:
     return _an.compute_analysis(path, **kw)
 
 
-def _scene_value(run: _an.RunData, section: str, key: str):
+def _scene_value(run: _an.RunData, section: str, key: str) -> Any:
     if not run.scene_yaml:
         return None
     try:
@@ -102,14 +112,121 @@ def _label_f0(run: _an.RunData) -> str:
     return rf"$F_0 = {float(f0):g}$"
 
 
+# Scene keys that say how a run was computed or written, not what it simulates: never in a legend.
+_NOT_PHYSICS_SECTIONS = ("output", "engine")
+_NOT_PHYSICS_KEYS = ("name", "initial.path", "initial.frame")
+# Mathtext symbols of the scene keys that have one in the paper.
+_SYMBOLS = {
+    "system.phi": r"\phi", "system.n": "N", "drive.F0": "F_0", "drive.omega": r"\omega", "drive.Fc": "F_c",
+    "contact.mu": r"\mu", "contact.kn": "k_n", "contact.kt": "k_t", "contact.gamma_n": r"\gamma_n",
+    "contact.gamma_t": r"\gamma_t", "integration.dt": r"\Delta t",
+}
+# Plain-text names of other keys that read better short.
+_NAMES = {"system.seed": "seed", "integration.integrator": "integrator", "integration.precision": "precision",
+          "initial.source": "initial state"}
+
+
+def _flat_scene(run: _an.RunData) -> dict | None:
+    """The run's resolved scene as ``{"section.key": value}`` (species as ``species.<name>.<key>``),
+    without the keys that do not change the physics; None if the file stores no scene."""
+    if not run.scene_yaml:
+        return None
+    import yaml
+
+    data = yaml.safe_load(run.scene_yaml)
+    if not isinstance(data, dict):
+        return None
+    flat: dict = {}
+
+    def walk(prefix: str, value: Any) -> None:
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(f"{prefix}.{k}" if prefix else str(k), v)
+        else:
+            flat[prefix] = value
+
+    for section, value in data.items():
+        if section in _NOT_PHYSICS_SECTIONS:
+            continue
+        if section == "species" and isinstance(value, list):
+            for k, sp in enumerate(value):
+                name = sp.get("name", k) if isinstance(sp, dict) else k
+                walk(f"species.{name}", {key: v for key, v in sp.items() if key != "name"}
+                     if isinstance(sp, dict) else sp)
+        else:
+            walk(str(section), value)
+    return {k: v for k, v in flat.items() if k not in _NOT_PHYSICS_KEYS}
+
+
+def differing_parameters(runs: Sequence[_an.RunData]) -> list[str]:
+    """Scene keys (``section.key``) whose resolved values differ between ``runs``, in scene order.
+
+    A key that some runs lack counts as differing. Runs without a stored scene, or a single run,
+    give no keys. Keys of ``output`` and ``engine`` and the run name are never compared.
+    """
+    scenes = [_flat_scene(r) for r in runs]
+    if len(scenes) < 2 or any(sc is None for sc in scenes):
+        return []
+    keys = list(dict.fromkeys(k for sc in scenes for k in sc))
+    missing = object()
+    return [k for k in keys if len({repr(sc.get(k, missing)) for sc in scenes}) > 1]
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "(" + ", ".join(_format_value(v) for v in value) + ")"
+    return str(value)
+
+
+def _format_parameter(key: str, value: Any) -> str:
+    symbol = _SYMBOLS.get(key)
+    if symbol is not None:
+        return rf"${symbol} = {_format_value(value)}$"
+    if key in _NAMES:
+        return f"{_NAMES[key]} = {_format_value(value)}"
+    if key.startswith("species."):
+        _, name, rest = key.split(".", 2)
+        return f"{name} {rest} = {_format_value(value)}"
+    return f"{key} = {_format_value(value)}"
+
+
+def run_labels(runs: Sequence[_an.RunData], default: Callable[[_an.RunData], str] | None = None,
+               default_key: str | None = None) -> list[str]:
+    """Legend entries for several runs: the figure's own label, then the parameters that differ.
+
+    Args:
+        runs: The runs plotted, in legend order.
+        default: The figure's label of one run (e.g. φ); None for none.
+        default_key: The scene key ``default`` shows (e.g. ``system.phi``), left out of the
+            differing parameters so it is not named twice.
+
+    Returns:
+        One label per run, e.g. ``"$\\phi = 0.775$, $F_0 = 200$"``; the file name where a run has
+        neither a default label nor differing parameters.
+    """
+    keys = [k for k in differing_parameters(runs) if k != default_key]
+    labels = []
+    for run in runs:
+        scene = _flat_scene(run) or {}
+        parts = [default(run)] if default is not None else []
+        parts += [_format_parameter(k, scene[k]) for k in keys if k in scene]
+        labels.append(", ".join(parts) if parts else os.path.splitext(os.path.basename(run.path))[0])
+    return labels
+
+
 def _tracers(run: _an.RunData) -> dict:
     tr = run.tracers
     if tr is None or tr["position"].shape[0] == 0 or tr["id"].size == 0:
-        raise AnalysisError(f"{run.path}: no tracer data (/observables/tracers is missing or empty); {_TRACER_HINT}")
+        raise AnalysisError(f"{run.path}: no tracer data (/particles/tracers, or /observables/tracers in older "
+                            f"files, is missing or empty); {_TRACER_HINT}")
     return tr
 
 
-def _pick_tracers(tr: dict, ids, count: int) -> list[int]:
+def _pick_tracers(tr: dict, ids: int | Sequence[int] | None, count: int) -> list[int]:
     """Column indices into the tracer arrays for the requested particle ids (or the first few)."""
     all_ids = [int(i) for i in tr["id"]]
     if ids is None:
@@ -130,14 +247,14 @@ def _tracer_time(run: _an.RunData, tr: dict) -> np.ndarray:
     return np.asarray(tr["step"], dtype=float) * run.dt / run.period
 
 
-def _last_cycles(t: np.ndarray, cycles) -> np.ndarray:
+def _last_cycles(t: np.ndarray, cycles: float | None) -> np.ndarray:
     """Boolean selection of the samples in the last ``cycles`` driving cycles (None: all)."""
     if cycles is None or t.size == 0:
         return np.ones(t.size, dtype=bool)
     return t >= t[-1] - float(cycles)
 
 
-def _positive(y) -> np.ndarray:
+def _positive(y: ArrayLike) -> np.ndarray:
     y = np.asarray(y, dtype=float).copy()
     y[~(y > 0)] = np.nan
     return y
@@ -148,7 +265,8 @@ def _positive(y) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 
 
-def fig2_tracer_loops(paths, out, tracers=None, n_tracers: int = 3, cycles: float | None = 3) -> str:
+def fig2_tracer_loops(paths: RunPaths, out: str | os.PathLike, tracers: int | Sequence[int] | None = None,
+                      n_tracers: int = 3, cycles: float | None = 3) -> str:
     """Fig. 2: (a) x(t) of a few tracers, (b) their loops x(t) vs y(t).
 
     Args:
@@ -181,7 +299,8 @@ def fig2_tracer_loops(paths, out, tracers=None, n_tracers: int = 3, cycles: floa
     return _save(fig, out)
 
 
-def fig3_trajectory(paths, out, tracer=None, cycles: float | None = None) -> str:
+def fig3_trajectory(paths: RunPaths, out: str | os.PathLike, tracer: int | None = None,
+                    cycles: float | None = None) -> str:
     """Fig. 3: one tracer's x–y trajectory over many cycles, coloured by t/T.
 
     Args:
@@ -212,22 +331,25 @@ def fig3_trajectory(paths, out, tracer=None, cycles: float | None = None) -> str
     return _save(fig, out)
 
 
-def fig4a_msd(paths, out, labels: Sequence[str] | None = None, species: str | None = None, **analysis_opts) -> str:
+def fig4a_msd(paths: RunPaths, out: str | os.PathLike, labels: Sequence[str] | None = None, species: str | None = None,
+              **analysis_opts: Any) -> str:
     """Fig. 4a: stationary MSD Δ_s²(m) vs lag m (log–log) for several runs (e.g. several F0).
 
     Args:
         paths: Run files.
         out: PNG path.
-        labels: Legend entries (default F0 from the scene, else the file name).
+        labels: Legend entries (default F0 from the scene and the parameters that differ
+            between the runs, else the file name).
         species: Species name (default all particles).
         **analysis_opts: Passed to :func:`taichi_gran.analysis.compute_analysis` for runs
             without an ``/analysis`` group.
     """
     paths = _paths(paths)
+    runs = [_an.read_run(p, load_frames=False) for p in paths]
+    auto = run_labels(runs, _label_f0, "drive.F0")
     fig, ax = _figure()
     a = ax[0, 0]
-    for i, p in enumerate(paths):
-        run = _an.read_run(p, load_frames=False)
+    for i, (p, run) in enumerate(zip(paths, runs)):
         res = _analysis(p, **analysis_opts)["msd"]
         if species is None:
             y = res["all"]
@@ -237,7 +359,7 @@ def fig4a_msd(paths, out, labels: Sequence[str] | None = None, species: str | No
             raise AnalysisError(f"{p}: no species {species!r} in the analysis (have {sorted(res.get('species', {}))})")
         m = np.asarray(res["lag"])
         keep = m > 0
-        lab = labels[i] if labels is not None else _label_f0(run)
+        lab = labels[i] if labels is not None else auto[i]
         a.loglog(m[keep], _positive(np.asarray(y)[keep]), lw=1.2, label=lab)
     a.set_xlabel(r"lag $m$  [cycles]")
     a.set_ylabel(r"$\Delta_s^2(m)$  [$d^2$]")
@@ -246,7 +368,8 @@ def fig4a_msd(paths, out, labels: Sequence[str] | None = None, species: str | No
     return _save(fig, out)
 
 
-def fig4bc_velocity(paths, out, component: str = "abs", tracer=None, cycles: float | None = 20,
+def fig4bc_velocity(paths: RunPaths, out: str | os.PathLike, component: str = "abs", tracer: int | None = None,
+                    cycles: float | None = 20,
                     labels: Sequence[str] | None = None) -> str:
     """Figs. 4b,c: velocity of a typical undriven (passive) tracer vs t, one panel per run.
 
@@ -256,14 +379,15 @@ def fig4bc_velocity(paths, out, component: str = "abs", tracer=None, cycles: flo
         component: 'abs' (|v|) or 'x' (v_x).
         tracer: Particle id (default the first recorded tracer of an undriven species).
         cycles: Show the last this many cycles (None: all).
-        labels: Panel titles (default F0 from the scene).
+        labels: Panel titles (default F0 from the scene and the parameters that differ).
     """
     if component not in ("abs", "x"):
         raise ValueError(f"component must be 'abs' or 'x', got {component!r}")
     paths = _paths(paths)
+    runs = [_an.read_run(p, load_frames=False) for p in paths]
+    auto = run_labels(runs, _label_f0, "drive.F0")
     fig, ax = _figure(len(paths), 1, size=(6.0, 2.6))
-    for i, p in enumerate(paths):
-        run = _an.read_run(p, load_frames=False)
+    for i, (p, run) in enumerate(zip(paths, runs)):
         tr = _tracers(run)
         if "velocity" not in tr:
             raise AnalysisError(f"{p}: tracer data has no velocities; {_TRACER_HINT}")
@@ -286,18 +410,20 @@ def fig4bc_velocity(paths, out, component: str = "abs", tracer=None, cycles: flo
         a.plot(t[sel], y, lw=0.8)
         a.set_ylabel(r"$|\vec v|$" if component == "abs" else r"$v_x$")
         panel = "(" + chr(ord("b") + i) + ")" if i < 25 else ""
-        title = labels[i] if labels is not None else _label_f0(run)
+        title = labels[i] if labels is not None else auto[i]
         a.set_title(f"{panel}  {title}, particle {int(tr['id'][c])}", loc="left")
     ax[-1, 0].set_xlabel(r"$t / T$")
     return _save(fig, out)
 
 
-def _activity_figure(paths, out, labels, tag: str, **analysis_opts) -> str:
+def _activity_figure(paths: RunPaths, out: str | os.PathLike, labels: Sequence[str] | None, tag: str,
+                     **analysis_opts: Any) -> str:
     paths = _paths(paths)
     rows = []
     for p in paths:
         run = _an.read_run(p, load_frames=False)
         rows.append((run.phi, p, run))
+    auto = run_labels([row[2] for row in rows], _label_phi, "system.phi")
     order = sorted(range(len(rows)), key=lambda i: rows[i][0])
     fig, ax = _figure()
     a = ax[0, 0]
@@ -306,7 +432,7 @@ def _activity_figure(paths, out, labels, tag: str, **analysis_opts) -> str:
         act = _analysis(p, **analysis_opts)["activity"]
         n, A = np.asarray(act["n"]), np.asarray(act["A"])
         keep = n > 0
-        lab = labels[i] if labels is not None else _label_phi(run)
+        lab = labels[i] if labels is not None else auto[i]
         a.loglog(n[keep], _positive(A[keep]), lw=1.2, label=lab)
     a.set_xlabel(r"$n$  [cycles]")
     a.set_ylabel(r"$A(n) = \Delta^2(n,1)/\Delta^2(0,1)$")
@@ -315,24 +441,28 @@ def _activity_figure(paths, out, labels, tag: str, **analysis_opts) -> str:
     return _save(fig, out)
 
 
-def fig5_activity(paths, out, labels: Sequence[str] | None = None, **analysis_opts) -> str:
+def fig5_activity(paths: RunPaths, out: str | os.PathLike, labels: Sequence[str] | None = None,
+                  **analysis_opts: Any) -> str:
     """Fig. 5: activity A(n) vs n (log axes) for several φ (viscous system).
 
     Args:
         paths: Run files (sorted by φ in the legend).
         out: PNG path.
-        labels: Legend entries, in the order of ``paths`` (default φ).
+        labels: Legend entries, in the order of ``paths`` (default φ and the parameters that
+            differ between the runs).
         **analysis_opts: For runs without ``/analysis``.
     """
     return _activity_figure(paths, out, labels, "Fig. 5", **analysis_opts)
 
 
-def fig9_activity(paths, out, labels: Sequence[str] | None = None, **analysis_opts) -> str:
+def fig9_activity(paths: RunPaths, out: str | os.PathLike, labels: Sequence[str] | None = None,
+                  **analysis_opts: Any) -> str:
     """Fig. 9: activity A(n) vs n (log axes) for several φ (surface system). See :func:`fig5_activity`."""
     return _activity_figure(paths, out, labels, "Fig. 9", **analysis_opts)
 
 
-def fig7_structure_factor(paths, out, species: str | None = None, frames: Sequence[int] | None = None,
+def fig7_structure_factor(paths: RunPaths, out: str | os.PathLike, species: str | None = None,
+                          frames: Sequence[int] | None = None,
                           k_max: int | None = None) -> str:
     """Fig. 7: S(q_x = 0, q_y) vs q_y at several times.
 
@@ -380,7 +510,8 @@ def fig7_structure_factor(paths, out, species: str | None = None, frames: Sequen
     return _save(fig, out)
 
 
-def fig10_order_parameter(paths, out, threshold: float = 0.1, transient: int | None = None,
+def fig10_order_parameter(paths: RunPaths, out: str | os.PathLike, threshold: float = 0.1,
+                          transient: int | None = None,
                           window: int | None = None) -> str:
     """Fig. 10: τ (left axis) and OP = Δ_s²(1) (right axis) vs φ.
 
@@ -428,7 +559,7 @@ KINDS: dict[str, Callable[..., str]] = {
 }
 
 
-def plot(kind: str, paths: Sequence[str] | str, out: str, **opts) -> str:
+def plot(kind: str, paths: RunPaths, out: str | os.PathLike, **opts: Any) -> str:
     """Draw one figure of the paper from run files.
 
     Args:

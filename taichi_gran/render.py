@@ -23,15 +23,28 @@ compiled variant each, shared by all image sizes and particle counts.
 """
 # No `from __future__ import annotations`: Taichi reads kernel annotations at runtime.
 import importlib
+import logging
 import os
 import re
 from collections import OrderedDict
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Callable, Iterable, Sequence, Union
 
 import numpy as np
 import taichi as ti
+from numpy.typing import ArrayLike
 
 from taichi_gran import _taichi
+from taichi_gran.storage import RunFileError, frame_fields, missing_field, recorded_frames, tracer_datasets
+
+if TYPE_CHECKING:
+    import h5py
+
+log = logging.getLogger(__name__)
+
+#: A colour as :func:`to_rgb` takes it: '#RRGGBB', a matplotlib name, or (r, g, b).
+ColorLike = Union[str, Sequence[float]]
+#: A frame selection as :func:`parse_frames` takes it.
+FrameSpec = Union[str, int, Iterable[int]]
 
 __all__ = [
     "PAPER_PALETTE",
@@ -231,7 +244,7 @@ def _get_buffers(h: int, w: int) -> dict:
 # --------------------------------------------------------------------------------------
 # Colours
 # --------------------------------------------------------------------------------------
-def to_rgb(color) -> tuple[float, float, float]:
+def to_rgb(color: ColorLike) -> tuple[float, float, float]:
     """Convert a colour to an RGB triple of floats in [0, 1].
 
     Args:
@@ -267,7 +280,8 @@ def to_rgb(color) -> tuple[float, float, float]:
     return tuple(float(x) for x in np.clip(v, 0.0, 1.0))
 
 
-def scalar_colors(values, vmin: float = 0.0, vmax: float | None = None, cmap: str = "viridis") -> np.ndarray:
+def scalar_colors(values: ArrayLike, vmin: float = 0.0, vmax: float | None = None,
+                  cmap: str = "viridis") -> np.ndarray:
     """Map scalars (e.g. |dr| or |v|) to RGB through a matplotlib colormap.
 
     Args:
@@ -295,7 +309,7 @@ def scalar_colors(values, vmin: float = 0.0, vmax: float | None = None, cmap: st
     return np.asarray(cm(t))[:, :3].astype(float)
 
 
-def _particle_rgb(color_index_or_rgb, n: int, palette) -> np.ndarray:
+def _particle_rgb(color_index_or_rgb: ArrayLike, n: int, palette: Sequence[ColorLike]) -> np.ndarray:
     c = np.asarray(color_index_or_rgb)
     if c.ndim == 1 or c.ndim == 0:
         c = np.broadcast_to(c, (n,))
@@ -318,7 +332,7 @@ def _particle_rgb(color_index_or_rgb, n: int, palette) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 # One frame
 # --------------------------------------------------------------------------------------
-def _image_shape(box, size: int) -> tuple[int, int, float, float]:
+def _image_shape(box: ArrayLike, size: int) -> tuple[int, int, float, float]:
     lx, ly = (float(v) for v in np.asarray(box, dtype=float).reshape(-1)[:2])
     if not (lx > 0 and ly > 0 and np.isfinite(lx) and np.isfinite(ly)):
         raise RenderError(f"box must be two positive side lengths (Lx, Ly), got {box!r}")
@@ -334,15 +348,15 @@ def _image_shape(box, size: int) -> tuple[int, int, float, float]:
 
 
 def render_frame(
-    position,
-    radius,
-    color_index_or_rgb,
-    box,
+    position: ArrayLike,
+    radius: ArrayLike,
+    color_index_or_rgb: ArrayLike,
+    box: ArrayLike,
     size: int = 1000,
-    palette: Sequence = PAPER_PALETTE,
-    background=(1.0, 1.0, 1.0),
-    tracer_paths: Iterable | None = None,
-    tracer_color=TRACER_COLOR,
+    palette: Sequence[ColorLike] = PAPER_PALETTE,
+    background: ColorLike = (1.0, 1.0, 1.0),
+    tracer_paths: Iterable[ArrayLike] | None = None,
+    tracer_color: ColorLike | Sequence[ColorLike] = TRACER_COLOR,
     tracer_width: float = 1.5,
 ) -> np.ndarray:
     """Rasterise one configuration of disks in a periodic box.
@@ -468,7 +482,7 @@ def _check_index(i: int, n_frames: int, name: str, what: str = "frame") -> int:
     return i % n_frames
 
 
-def parse_frames(spec, n_frames: int, name: str = "run") -> list[int]:
+def parse_frames(spec: FrameSpec, n_frames: int, name: str = "run") -> list[int]:
     """Turn a frame selection into a list of frame indices.
 
     Args:
@@ -525,6 +539,24 @@ def parse_frames(spec, n_frames: int, name: str = "run") -> list[int]:
     raise RenderError(f"bad frame spec {spec!r}: {_FRAME_SPEC_HELP}")
 
 
+class _DamageNamed:
+    """An h5py dataset whose failed reads (a Fletcher-32 checksum, a damaged chunk) raise a
+    RenderError naming the file and the dataset, not h5py's bare OSError."""
+
+    def __init__(self, dataset, path):
+        self._ds, self._path = dataset, path
+
+    def __getattr__(self, name):  # shape, ndim, dtype, ... of the dataset
+        return getattr(self._ds, name)
+
+    def __getitem__(self, selection):
+        try:
+            return self._ds[selection]
+        except OSError as e:
+            why = "checksum mismatch (the data are damaged)" if "filter" in str(e) else str(e).splitlines()[0]
+            raise RenderError(f"{self._path}: cannot read {self._ds.name}: {why}") from None
+
+
 class _Run:
     """Read-only view of the datasets a rendering needs (see docs/file-layout.md)."""
 
@@ -535,7 +567,7 @@ class _Run:
         "particles/all/radius",
     )
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike) -> None:
         import h5py
 
         self.path = os.fspath(path)
@@ -552,7 +584,7 @@ class _Run:
                     raise RenderError(
                         f"{self.path} is not a taichi_gran run: missing /{key} (see docs/file-layout.md)"
                     )
-            self.pos = self.f["particles/all/position/value"]
+            self.pos = _DamageNamed(self.f["particles/all/position/value"], self.path)
             self.box = np.asarray(self.f["particles/all/box/edges"][()], dtype=float).reshape(-1)
             self.radius = np.asarray(self.f["particles/all/radius"][()], dtype=float)
             self.steps = np.asarray(self.f["particles/all/position/step"][()], dtype=np.int64)
@@ -564,21 +596,25 @@ class _Run:
                 )
             # A run still being written may have one dataset a frame ahead of the other.
             self.n_frames = int(min(self.pos.shape[0], self.steps.shape[0]))
+            try:  # a file that records its frames must hold them (older files are used unverified)
+                self.n_frames = min(self.n_frames, recorded_frames(self.f, self.path))
+            except RunFileError as e:
+                raise RenderError(str(e)) from None
             self.n = n
         except BaseException:
             self.f.close()
             raise
 
-    def dataset(self, key: str, what: str):
+    def dataset(self, key: str, what: str) -> "h5py.Dataset":
         if key not in self.f:
             raise RenderError(f"{self.path} has no /{key}, needed for {what}")
         return self.f[key]
 
-    def close(self):
+    def close(self) -> None:
         self.f.close()
 
 
-def _species_colors(run: _Run, palette) -> tuple[np.ndarray, list]:
+def _species_colors(run: _Run, palette: Sequence[ColorLike] | None) -> tuple[np.ndarray, list]:
     species = np.asarray(run.dataset("particles/all/species", "color='species'")[()], dtype=np.int64)
     if species.shape != (run.n,):
         raise RenderError(f"{run.path}: /particles/all/species has shape {species.shape}, expected ({run.n},)")
@@ -599,21 +635,21 @@ def _species_colors(run: _Run, palette) -> tuple[np.ndarray, list]:
 
 
 def render_run(
-    path,
-    frames="all",
-    out_dir=".",
+    path: str | os.PathLike,
+    frames: FrameSpec = "all",
+    out_dir: str | os.PathLike = ".",
     size: int = 1000,
     color: str = "species",
     ref_frame: int = 0,
     fmt: str | None = "png",
     video: str | None = None,
     fps: float = 10,
-    palette: Sequence | None = None,
+    palette: Sequence[ColorLike] | None = None,
     cmap: str = "viridis",
     vmax: float | None = None,
-    background=(1.0, 1.0, 1.0),
+    background: ColorLike = (1.0, 1.0, 1.0),
     tracers: Sequence[int] | None = None,
-    tracer_color=TRACER_COLOR,
+    tracer_color: ColorLike | Sequence[ColorLike] = TRACER_COLOR,
     progress: bool = False,
 ) -> list[str]:
     """Render frames of a run file to numbered images and optionally a video.
@@ -642,10 +678,11 @@ def render_run(
             per-frame 99th percentile over the selected frames, so all frames share a scale.
         background: background colour.
         tracers: particle ids whose paths are drawn from the first selected frame up to each
-            frame (from ``/observables/tracers`` at full time resolution when it holds all
-            of them, else from the stored frames).
+            frame (from the tracer samples at full time resolution, ``/particles/tracers`` or
+            ``/observables/tracers`` in older files, when they hold all of them, else from the
+            stored frames).
         tracer_color: one colour, or one per tracer.
-        progress: print one line per written frame.
+        progress: log one line per written frame (logger ``taichi_gran.render``, level INFO).
 
     Returns:
         Paths written: the images in frame order, then the video if one was requested.
@@ -681,6 +718,8 @@ def render_run(
             ref = _check_index(int(ref_frame), run.n_frames, run.name, what="ref_frame")
             r_ref = np.asarray(run.pos[ref], dtype=float)
         if color == "speed":
+            if "velocity" not in frame_fields(run.f):
+                raise RenderError(missing_field(run.path, run.f, "velocity", "color='speed'"))
             vel = run.dataset("particles/all/velocity/value", "color='speed'")
             if vel.shape[0] < max(idx) + 1 or vel.shape[1:] != (run.n, 2):
                 raise RenderError(
@@ -738,7 +777,7 @@ def render_run(
                     iio.imwrite(out, img)
                     written.append(out)
                     if progress:
-                        print(f"wrote {out}")
+                        log.info("wrote %s", out)
                 if video == "mp4":
                     writer.append_data(_pad_even(img, background))
                 elif video == "gif":
@@ -753,7 +792,8 @@ def render_run(
         run.close()
 
 
-def _tracer_source(run: _Run, tracers, first_frame: int):
+def _tracer_source(run: _Run, tracers: Iterable[int],
+                   first_frame: int) -> Callable[[int], list[np.ndarray]] | None:
     ids = np.asarray(list(tracers), dtype=np.int64).reshape(-1)
     if ids.size == 0:
         return None
@@ -761,17 +801,18 @@ def _tracer_source(run: _Run, tracers, first_frame: int):
     if bad.size:
         raise RenderError(f"tracer id {int(bad[0])} out of range: {run.name} has {run.n} particles (0..{run.n - 1})")
     frame_steps = run.steps[: run.n_frames]
-    grp = run.f.get("observables/tracers")
-    if grp is not None and all(k in grp for k in ("id", "step", "position")):
-        tid = np.asarray(grp["id"][()], dtype=np.int64)
+    samples = tracer_datasets(run.f)  # /particles/tracers, or /observables/tracers in older files
+    if samples is not None:
+        tid = np.asarray(samples.id[()], dtype=np.int64)
         where = {int(t): k for k, t in enumerate(tid)}
         if all(int(i) in where for i in ids):
             cols = [where[int(i)] for i in ids]
-            tsteps = np.asarray(grp["step"][()], dtype=np.int64)
+            ns = samples.samples  # only the samples the writer recorded
+            tsteps = np.asarray(samples.step[:ns], dtype=np.int64)
             s0 = frame_steps[first_frame]
-            keep = tsteps >= s0
-            tpos = np.asarray(grp["position"][np.flatnonzero(keep), :, :], dtype=float)[:, cols, :]
-            tsteps = tsteps[keep]
+            first = int(np.searchsorted(tsteps, s0, side="left"))  # steps increase
+            tpos = np.asarray(samples.position[first:ns], dtype=float)[:, cols, :]
+            tsteps = tsteps[first:]
 
             def from_observable(f):
                 m = tsteps <= frame_steps[f]
@@ -795,7 +836,7 @@ def _tracer_source(run: _Run, tracers, first_frame: int):
     return from_frames
 
 
-def _pad_even(img: np.ndarray, background) -> np.ndarray:
+def _pad_even(img: np.ndarray, background: ColorLike) -> np.ndarray:
     # libx264 with yuv420p needs even width and height.
     h, w = img.shape[:2]
     if h % 2 == 0 and w % 2 == 0:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -46,6 +48,17 @@ def _nonneg(x):
 
 FLOAT = (int, float)
 REQUIRED = object()
+#: the largest magnitude of any number in a scene (squares and products of two stay finite)
+MAX_MAGNITUDE = 1e30
+#: the kernels count the steps of one frame interval in a 31-bit integer
+MAX_STEPS_PER_FRAME = 2**31 - 1
+#: above this many disks the packing generator would run for hours: build such states elsewhere
+MAX_PACKING_N = 1_000_000
+#: bytes per particle of state and engine scratch (README: 320 B + ~660 B), per neighbour-list
+#: entry (index, history, scratch copies) and per cell of the grid
+BYTES_PER_PARTICLE, BYTES_PER_LIST_ENTRY, BYTES_PER_CELL = 1000, 80, 16
+#: a YAML scene nested deeper than this is not a scene
+MAX_DEPTH = 16
 
 SYSTEM = {
     "n": Key(int, 400, _pos, "a positive integer"),
@@ -57,7 +70,11 @@ SYSTEM = {
 }
 SPECIES = {
     "name": Key(str, REQUIRED),
-    "radius": Key(FLOAT, REQUIRED, _pos, "> 0"),
+    "radius": Key(FLOAT, REQUIRED, _pos, "> 0 (the mean radius when radius_sd > 0)"),
+    "radius_sd": Key(FLOAT, 0.0, _nonneg, ">= 0 (standard deviation sigma of a Gaussian radius distribution; "
+                                          "0 = every disk of the species has the same radius)"),
+    "radius_cut": Key(FLOAT, 3.0, lambda x: 0 < x <= 10, "0 < radius_cut <= 10 (the Gaussian is cut at "
+                                                         "radius +- radius_cut * radius_sd)"),
     "density": Key(FLOAT, 1.0, _pos, "> 0"),
     "fraction": Key(FLOAT, None, lambda x: 0 < x <= 1, "0 < fraction <= 1", nullable=True),
     "driven": Key(bool, False),
@@ -117,11 +134,18 @@ OUTPUT = {
     "file": Key(str, None, None, "", nullable=True),
     "cycles": Key(int, 10, _nonneg, "an integer >= 0"),
     "frames_per_cycle": Key(int, 1, _pos, "a positive integer (1 = stroboscopic)"),
-    "tracers": Key(list, [], lambda t: all(isinstance(i, int) and i >= 0 for i in t),
+    "tracers": Key(list, [], lambda t: all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in t),
                    "a list of particle ids (integers >= 0)"),
+    "fields": Key(list, ["position", "velocity", "angular_velocity"],
+                  lambda f: all(x in ("position", "velocity", "angular_velocity") for x in f)
+                  and len(f) == len(set(f)) and "position" in f,
+                  "a list of the per-particle fields each frame stores, from position, velocity and "
+                  "angular_velocity, each at most once; position is required (every analysis needs only it)"),
     "checkpoint": Key(bool, True),
     "checkpoint_every": Key(int, 100, _pos, "a positive integer (frames between checkpoints; one is also "
-                                            "written at the end)"),
+                                            "written at frame 0, on a signal and at the end)"),
+    "checkpoint_seconds": Key(FLOAT, 300.0, _pos, "> 0 (wall-clock seconds between checkpoints, whichever of "
+                                                  "this and checkpoint_every comes first)"),
 }
 SECTIONS: dict[str, dict[str, Key]] = {
     "system": SYSTEM, "contact": CONTACT, "drive": DRIVE, "integration": INTEGRATION,
@@ -155,10 +179,20 @@ def _check_value(path: str, value, key: Key, errors: list[str]):
                       + (f" ({key.allowed})" if key.allowed else ""))
         return None
     if kind is FLOAT:
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond any float
+            value = math.inf
         if not math.isfinite(value):
             errors.append(f"{path} = {value!r}: must be finite")
             return None
+        if abs(value) > MAX_MAGNITUDE:  # beyond this, products in the force law and Δt limit overflow
+            errors.append(f"{path} = {value!r}: must be at most {MAX_MAGNITUDE:g} in magnitude"
+                          + (f" ({key.allowed})" if key.allowed else ""))
+            return None
+    if kind is int and abs(value) > 2**63 - 1:  # every count and seed is a 64-bit integer in the engine
+        errors.append(f"{path} = {value!r}: must fit in a 64-bit integer" + (f" ({key.allowed})" if key.allowed else ""))
+        return None
     if key.check is not None and not key.check(value):
         errors.append(f"{path} = {value!r}: allowed is {key.allowed}")
         return None
@@ -210,6 +244,9 @@ def resolve(raw: dict, source: str = "scene") -> dict:
     out: dict[str, Any] = {"name": raw.get("name", Path(source).stem if source else "scene")}
     if not isinstance(out["name"], str):
         errors.append(f"name = {out['name']!r}: must be a string")
+    elif not out["name"].strip() or any(c in out["name"] for c in "/\\\0") or out["name"] in (".", ".."):
+        errors.append(f"name = {out['name']!r}: must be a non-empty name without '/', '\\' or NUL "
+                      f"(it names the run file)")
     for sec, schema in SECTIONS.items():
         out[sec] = _resolve_section(sec, raw.get(sec), schema, errors)
 
@@ -234,8 +271,18 @@ def resolve(raw: dict, source: str = "scene") -> dict:
     return out
 
 
+def radius_range(species: dict) -> tuple[float, float]:
+    """(R_min, R_max) a species' disks can have: radius ∓ radius_cut × radius_sd (equal for a monodisperse one)."""
+    half = species["radius_cut"] * species["radius_sd"]
+    return species["radius"] - half, species["radius"] + half
+
+
 def _cross_checks(s: dict, errors: list[str]) -> None:
     names = [sp["name"] for sp in s["species"]]
+    for k, sp in enumerate(s["species"]):
+        if radius_range(sp)[0] <= 0:
+            errors.append(f"species[{k}].radius_sd = {sp['radius_sd']}: the Gaussian cut at radius - radius_cut * "
+                          f"radius_sd = {radius_range(sp)[0]:g} must stay > 0 (lower radius_sd or radius_cut)")
     if len(set(names)) != len(names):
         errors.append(f"species names = {names}: must be unique")
     fr = [sp["fraction"] for sp in s["species"]]
@@ -264,6 +311,11 @@ def _cross_checks(s: dict, errors: list[str]) -> None:
         s["system"]["box"] = [float(v) for v in s["system"]["box"]]
     dt, period = s["integration"]["dt"], 2 * math.pi / s["drive"]["omega"]
     steps = period / dt
+    if steps / s["output"]["frames_per_cycle"] > MAX_STEPS_PER_FRAME:
+        errors.append(f"drive.omega = {s['drive']['omega']:g}: a frame interval of {steps / s['output']['frames_per_cycle']:.4g} "
+                      f"steps (2 pi/omega/dt/frames_per_cycle) is more than the {MAX_STEPS_PER_FRAME} the step "
+                      f"counter holds; raise drive.omega, integration.dt or output.frames_per_cycle")
+        return
     if abs(steps - round(steps)) > 1e-6 * steps:
         errors.append(f"integration.dt = {dt}: the driving period 2 pi/omega = {period:g} must be an integer "
                       f"number of time steps (it is {steps:g})")
@@ -275,6 +327,158 @@ def _cross_checks(s: dict, errors: list[str]) -> None:
                       f"divides by kt)")
     if s["plate"] is not None and s["plate"]["kt"] <= 0:
         errors.append(f"plate.kt = {s['plate']['kt']}: must be > 0")
+    _check_masses(s, errors)
+    if s["initial"]["source"] == "packing" and not errors:
+        _check_counts(s, errors)
+        _check_size(s, errors)
+
+
+def _check_masses(s: dict, errors: list[str]) -> None:
+    """Every disk mass (4π/3) ρ R³ must be an ordinary number: the kicks divide by it."""
+    for k, sp in enumerate(s["species"]):
+        r_min = radius_range(sp)[0]
+        mass = 4.0 / 3.0 * math.pi * sp["density"] * r_min**3
+        if not 1e-30 <= mass <= 1e30:
+            errors.append(f"species[{k}].radius = {sp['radius']:g} and species[{k}].density = {sp['density']:g}: "
+                          f"the disk mass (4 pi/3) density R^3 = {mass:.3g} must be between 1e-30 and 1e30")
+
+
+def _check_counts(s: dict, errors: list[str]) -> None:
+    """Each species gets floor(n f + 1/2) disks (the last the rest), as the packing does: none may get 0."""
+    n = s["system"]["n"]
+    counts = [int(math.floor(n * sp["fraction"] + 0.5)) for sp in s["species"]]
+    counts[-1] = n - sum(counts[:-1])
+    for k, (sp, c) in enumerate(zip(s["species"], counts)):
+        if c <= 0:
+            errors.append(f"species[{k}].fraction = {sp['fraction']:g}: gives {c} of the system.n = {n} disks; "
+                          f"every species needs at least one (raise system.n or the fraction)")
+
+
+def machine_memory() -> int:
+    """Bytes of memory this machine can give a new process (MemAvailable; else the physical memory)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (OSError, ValueError, AttributeError):
+        return 2**63
+
+
+def _check_size(s: dict, errors: list[str]) -> None:
+    """Refuse, before anything is allocated or packed, a system this machine cannot hold or pack."""
+    sysc = s["system"]
+    n = sysc["n"]
+    if n > MAX_PACKING_N:
+        errors.append(f"system.n = {n}: packing more than {MAX_PACKING_N:,} disks would take hours; build the "
+                      f"initial state elsewhere and load it with initial.source: hdf5 or lammps")
+        return
+    if sysc["box"] is not None:
+        area, key = sysc["box"][0] * sysc["box"][1], "system.box"
+    else:
+        mean_area = sum(sp["fraction"] * math.pi * sp["radius"] ** 2 for sp in s["species"])
+        area, key = n * mean_area / sysc["phi"], "system.phi"
+    need = memory_needed(s, n, area, key)
+    total, have = sum(need.values()), machine_memory()
+    if total > have:
+        worst = max(need, key=need.get)
+        section, name = worst.split(".")
+        errors.append(f"{worst} = {s[section][name]!r} (system.n = {n}): {_memory_text(need, have)}")
+
+
+def memory_needed(s: dict, n: int, area: float, area_key: str = "system.box") -> dict:
+    """Bytes a run of ``n`` disks in a box of ``area`` needs, by the scene key that drives each part:
+    the particles (``system.n``), the neighbour list (``integration.neighbor_capacity``) and the
+    cell grid (``area_key``)."""
+    r_max = max(radius_range(sp)[1] for sp in s["species"])
+    cut = 2 * r_max + s["integration"]["skin"]
+    entries = s["integration"]["neighbor_capacity"] or 12
+    return {"system.n": n * BYTES_PER_PARTICLE, "integration.neighbor_capacity": n * entries * BYTES_PER_LIST_ENTRY,
+            area_key: area / (cut * cut) * BYTES_PER_CELL}
+
+
+def _memory_text(need: dict, have: int) -> str:
+    parts = ", ".join(f"{k} {v / 2**30:.3g} GiB" for k, v in need.items())
+    return (f"the run needs about {sum(need.values()) / 2**30:.3g} GiB of memory ({parts}), more than the "
+            f"{have / 2**30:.3g} GiB this machine has available")
+
+
+def check_memory(scene, n: int, box, origin: str) -> None:
+    """Refuse a state read from a file (``origin`` names it) that this machine cannot hold.
+
+    Raises:
+        SceneError: naming ``origin``, the sizes and the memory available.
+    """
+    need = memory_needed(scene.data, n, float(box[0]) * float(box[1]), "box")
+    have = machine_memory()
+    if sum(need.values()) > have:
+        raise SceneError(f"{origin} (N = {n}, box {float(box[0]):g} x {float(box[1]):g}): {_memory_text(need, have)}")
+
+
+class _SceneLoader(yaml.SafeLoader):
+    """YAML's safe loader, but numbers in exponent form without a dot (``1e-3``, which YAML 1.1
+    reads as a string) are floats, as YAML 1.2 and every user expects."""
+
+
+_SceneLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_SceneLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$|^[-+]?\.[0-9_]+[eE][-+]?[0-9]+$"""),
+    list("-+0123456789."))
+
+
+def load_yaml(data: bytes | str, source: str = "scene"):
+    """Parse scene YAML text strictly: UTF-8, not empty, no duplicate keys, at most MAX_DEPTH levels.
+
+    Raises:
+        SceneError: naming the file and, for a duplicate or too deep a nesting, the key path.
+    """
+    if isinstance(data, bytes):
+        try:
+            data = data.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise SceneError(f"{source}: not a UTF-8 text file (byte 0x{data[e.start]:02x} at offset {e.start}); "
+                             f"a scene file is YAML text") from None
+    if "\0" in data:
+        raise SceneError(f"{source}: not a text file (it contains NUL bytes); a scene file is YAML text")
+    loader = _SceneLoader(data)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            raise SceneError(f"{source}: the scene file is empty; it needs at least a name or one section "
+                             f"(see scenes/quickstart.yaml)")
+        _check_node(node, "", 0, source)
+        return loader.construct_document(node)
+    except yaml.YAMLError as e:
+        raise SceneError(f"{source}: not valid YAML: {e}") from None
+    except RecursionError:
+        raise SceneError(f"{source}: nested far too deeply to be a scene (at most {MAX_DEPTH} levels)") from None
+    finally:
+        loader.dispose()
+
+
+def _check_node(node, path: str, depth: int, source: str) -> None:
+    """Refuse duplicate keys (YAML would keep the last silently) and nesting deeper than MAX_DEPTH."""
+    where = path or "the scene"
+    if depth > MAX_DEPTH:
+        raise SceneError(f"{source}: {where}: nested deeper than {MAX_DEPTH} levels; not a scene")
+    if isinstance(node, yaml.MappingNode):
+        seen: dict = {}
+        for key_node, value_node in node.value:
+            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else str(key_node.start_mark)
+            sub = f"{path}.{key}" if path else str(key)
+            if key in seen:
+                raise SceneError(f"{source}: {sub}: duplicate key (lines {seen[key]} and "
+                                 f"{key_node.start_mark.line + 1}); each key may appear once")
+            seen[key] = key_node.start_mark.line + 1
+            _check_node(value_node, sub, depth + 1, source)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _check_node(item, f"{path}[{i}]", depth + 1, source)
 
 
 class Scene:
@@ -285,7 +489,10 @@ class Scene:
     """
 
     def __init__(self, data: dict, source: str = "scene"):
-        self._raw = copy.deepcopy(data) if data is not None else {}  # as written: replace() re-resolves it
+        try:
+            self._raw = copy.deepcopy(data) if data is not None else {}  # as written: replace() re-resolves it
+        except RecursionError:
+            raise SceneError(f"{source}: nested far too deeply to be a scene") from None
         self.data = resolve(data, source)
         self.source = source
 
@@ -298,13 +505,10 @@ class Scene:
         """
         p = Path(path)
         try:
-            text = p.read_text()
+            data = p.read_bytes()
         except OSError as e:
             raise SceneError(f"{path}: cannot read scene file ({e.strerror})") from None
-        try:
-            raw = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            raise SceneError(f"{path}: not valid YAML: {e}") from None
+        raw = load_yaml(data, str(path))
         scene = cls(raw, source=str(path))
         # A relative initial.path is relative to the scene file.
         ip = scene.data["initial"]["path"]

@@ -17,16 +17,26 @@ step kernels of :mod:`taichi_gran.integrate`. The time loop of :meth:`Simulation
    * non-finite or runaway velocity, or an overlap above ``max_overlap`` × radius →
      stop with :class:`SimulationError` naming the step and particle id; every frame
      written before it stays in the file and its status says ``failed``;
-   * otherwise write the frame (and tracer samples) and go on.
-4. At the end: checkpoint (the complete state), status ``complete``.
+   * otherwise write the frame (and tracer samples) and go on;
+   * a checkpoint (the complete state) after frame 0, then every ``output.checkpoint_every``
+     frames or ``output.checkpoint_seconds`` of wall time, whichever comes first;
+   * SIGINT, SIGTERM or SIGHUP: the chunk under way finishes, a checkpoint is written, the
+     status becomes ``interrupted: ...`` and :class:`RunInterrupted` is raised (the command
+     line exits with 128 + the signal number);
+   * a failed write (disk full, I/O error) stops the run with
+     :class:`~taichi_gran.storage.RunWriteError`; the file keeps its recorded frames.
+4. At the end: checkpoint, status ``complete``.
 """
 from __future__ import annotations
 
-import sys
+import math
+import signal
+import threading
 import time
 import warnings
 from pathlib import Path
 
+import h5py
 import numpy as np
 import yaml
 
@@ -39,11 +49,88 @@ from .neighbours import grid_shape
 from .scene import Scene, SceneError
 from .stability import plate_rests, stability_limits
 from .state import INERTIA, State, spatial_order
-from .storage import RunWriter, open_run
+from .storage import RunFileError, RunWriter, open_run, recorded_frames
 
 
 class SimulationError(RuntimeError):
     """A run stopped on a numerical failure (names the step and particle)."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped on SIGINT, SIGTERM or SIGHUP after writing a checkpoint (status ``interrupted``).
+
+    Attributes:
+        signum: the signal; ``exit_code`` = 128 + signum, the shell's convention.
+        step: the step the run stopped at (and, where checkpoints are on, its checkpoint's step).
+    """
+
+    def __init__(self, signum: int, step: int, path=None, checkpointed: bool = True):
+        self.signum, self.step, self.path = signum, step, path
+        self.exit_code = 128 + signum
+        name = signal.Signals(signum).name
+        if path is None:
+            what = "no run file"
+        elif checkpointed:
+            what = f"checkpoint written; continue with: taichi-gran resume {path}"
+        else:
+            what = "no checkpoint (output.checkpoint is false)"
+        super().__init__(f"{name} at step {step}: {what}")
+
+
+class _StopSignals:
+    """While a run goes on, SIGINT, SIGTERM and SIGHUP only note that the run should stop.
+
+    The run looks at :attr:`signum` after every chunk (a kernel launch cannot be cut short
+    anyway) and stops cleanly with a checkpoint; a second SIGINT while it finishes the chunk
+    stops at once (status ``failed: KeyboardInterrupt``, the previous checkpoint intact), other
+    repeats are ignored. Handlers can only be set in the main thread; elsewhere (a Dask worker
+    thread) the signals keep their usual effect.
+    """
+
+    NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+    def __enter__(self):
+        self.signum = None
+        self._previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for name in self.NAMES:
+                sig = getattr(signal, name, None)
+                if sig is not None:
+                    self._previous[sig] = signal.signal(sig, self._note)
+        return self
+
+    def _note(self, signum, frame):
+        if self.signum is None:  # the first signal decides
+            self.signum = signum
+        elif signum == signal.SIGINT:  # a second Ctrl-C: stop now (the last checkpoint stays intact)
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        for sig, previous in self._previous.items():
+            # (None: the handler was not set from Python; the default is the closest there is)
+            signal.signal(sig, previous if previous is not None else signal.SIG_DFL)
+        return False
+
+
+class _Checkpoints:
+    """When the run loop writes a checkpoint: after frame 0, then every ``checkpoint_every`` frames
+    or ``checkpoint_seconds`` of wall time, whichever comes first (``output.checkpoint: false``: never)."""
+
+    def __init__(self, writer, output: dict):
+        self.writer = writer
+        self.enabled = writer is not None and bool(output["checkpoint"])
+        self.every = output["checkpoint_every"]
+        self.seconds = output.get("checkpoint_seconds", 300.0)
+        self.frames = 0  # frames written since the last checkpoint
+        self.last = time.monotonic()
+
+    def due(self) -> bool:
+        return self.enabled and (self.frames >= self.every or time.monotonic() - self.last >= self.seconds)
+
+    def write(self, state) -> None:
+        if self.enabled:
+            self.writer.write_checkpoint(state)
+            self.frames, self.last = 0, time.monotonic()
 
 
 class Simulation:
@@ -85,6 +172,11 @@ class Simulation:
         problems = plate_rests(self.scene)
         if problems:
             raise SceneError(problems[0])
+        broken = [k for k, v in lim.items() if not (math.isfinite(v) and v > 0)]
+        if broken:  # an overflow in the limit must not read as "any dt is stable"
+            raise SceneError(f"the stability limit of {broken[0]} is {lim[broken[0]]!r}, not a usable number: "
+                             f"contact.kn, contact.gamma_n, the species' drag, radius and density are too far "
+                             f"apart in size")
         term, limit = min(lim.items(), key=lambda kv: kv[1])
         self.dt_limit = limit
         if integ["dt"] > integ["dt_safety"] * limit and not integ["allow_unstable_dt"]:
@@ -118,7 +210,7 @@ class Simulation:
         p[K.P_MAXOVL] = integ["max_overlap"]
         p[K.P_CSKIN] = integ["skin"] / 6  # the inner (contact-candidate) skin, see neighbours.gather_candidates
         # a particle faster than this crosses a contact's overlap range in a few steps
-        p[K.P_VMAX] = 0.1 * min(sc["species"][k]["radius"] for k in range(len(sp))) / dt
+        p[K.P_VMAX] = 0.1 * float(np.min(st.radius)) / dt
         self._params = p
         self._F0 = float(sc["drive"]["F0"])
         self._omega = float(sc["drive"]["omega"])
@@ -401,7 +493,8 @@ class Simulation:
             steps: run this many steps instead (need not be a whole number of frames).
             out: run-file path (None: run without writing).
             overwrite: replace an existing file at ``out``.
-            progress: show a progress bar (cycles done, cycles/s, time left) on stderr.
+            progress: show progress on stderr: a bar (cycles done, cycles/s, time left) on a
+                terminal, else a log line every 5 % (:mod:`taichi_gran.progress`).
             append: continue an existing run file (resume from its checkpoint).
 
         Returns:
@@ -409,6 +502,9 @@ class Simulation:
 
         Raises:
             SimulationError: the run blew up (the file keeps every frame before it).
+            RunWriteError: a write failed or would not fit on the disk (the file keeps its recorded
+                frames and says ``failed``).
+            RunInterrupted: SIGINT, SIGTERM or SIGHUP arrived (checkpoint written, status ``interrupted``).
         """
         sc = self.scene
         spc = sc.steps_per_cycle
@@ -420,42 +516,20 @@ class Simulation:
         if out is not None:
             writer = RunWriter(out, sc, st, spf, self._tracer_ids, overwrite=overwrite, append=append)
         bar = None
-        if progress:
-            from tqdm import tqdm
+        if progress:  # a bar on a terminal, else a log line every 5 % (taichi_gran.progress)
+            from .progress import Progress
 
-            bar = tqdm(total=steps / spc, unit="cycle", file=sys.stderr, dynamic_ncols=True,
-                       bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} cycles [{elapsed}<{remaining}, {rate_fmt}]")
+            bar = Progress(steps / spc, label=str(out) if out is not None else sc["name"])
         status = "complete"
+        checkpoints = _Checkpoints(writer, sc["output"])
         try:
-            if not st.forces_valid:
-                self.setup()
-            if writer is not None and not append:
-                writer.append_frame(st, self.dt)
-            end = st.step + steps
-            checkpoint_every = sc["output"]["checkpoint_every"]
-            nframes = 0
-            while st.step < end:
-                n = min(spf - st.step % spf, end - st.step)
-                buf = np.zeros((n, len(self._tracer_ids), 4), st.dtype) if len(self._tracer_ids) else None
-                s0 = st.step
-                try:
-                    self.advance(n, buf)
-                finally:
-                    if writer is not None and buf is not None and st.step > s0:
-                        writer.append_tracers(np.arange(s0 + 1, st.step + 1), buf[: st.step - s0], self.dt)
-                if st.step % spf == 0:
-                    if writer is not None:
-                        writer.append_frame(st, self.dt)
-                        nframes += 1
-                    resort = sc["integration"]["resort_every"]
-                    if resort and (st.step // spf) % resort == 0:  # by absolute step: resumes alike
-                        self.resort()
-                    if writer is not None and sc["output"]["checkpoint"] and nframes % checkpoint_every == 0:
-                        writer.write_checkpoint(st)
-                if bar is not None:
-                    bar.update(n / spc)
-            if writer is not None and sc["output"]["checkpoint"] and writer.checkpoint_step != st.step:
-                writer.write_checkpoint(st)  # the final state, unless the last frame's checkpoint is it
+            with _StopSignals() as stop:
+                self._run_loop(st.step + steps, spf, spc, writer, checkpoints, stop, bar, fresh=not append)
+                if stop.signum is not None:
+                    status = f"interrupted: {signal.Signals(stop.signum).name} at step {st.step}"
+                    raise RunInterrupted(stop.signum, st.step, out, checkpoints.enabled)
+        except RunInterrupted:
+            raise
         except SimulationError as e:
             status = f"failed: {e}"
             raise
@@ -467,24 +541,94 @@ class Simulation:
                 bar.close()
             if writer is not None:
                 writer.close(status)
+                if writer.kept_old:
+                    warnings.warn(f"{out}: the new run stopped before its first checkpoint; the previous "
+                                  f"file was kept unchanged", RuntimeWarning, stacklevel=2)
         return Path(out) if out is not None else None
+
+    def _run_loop(self, end: int, spf: int, spc: int, writer, checkpoints, stop, bar, fresh: bool) -> None:
+        """The time loop of :meth:`run` up to step ``end``, or to the end of the chunk a signal came in."""
+        sc, st = self.scene, self.state
+        if not st.forces_valid:
+            self.setup()
+        if writer is not None and fresh:
+            writer.append_frame(st, self.dt)
+            checkpoints.write(st)  # at frame 0: a run killed at any later time can be resumed
+        while st.step < end and stop.signum is None:
+            n = min(spf - st.step % spf, end - st.step)
+            buf = np.zeros((n, len(self._tracer_ids), 4), st.dtype) if len(self._tracer_ids) else None
+            s0 = st.step
+            try:
+                self.advance(n, buf)
+            finally:
+                if writer is not None and buf is not None and st.step > s0:
+                    writer.append_tracers(np.arange(s0 + 1, st.step + 1), buf[: st.step - s0], self.dt)
+            if st.step % spf == 0:
+                if writer is not None:
+                    writer.append_frame(st, self.dt)
+                    checkpoints.frames += 1
+                resort = sc["integration"]["resort_every"]
+                if resort and (st.step // spf) % resort == 0:  # by absolute step: resumes alike
+                    self.resort()
+                if checkpoints.due():
+                    checkpoints.write(st)
+            if bar is not None:
+                bar.update(n / spc)
+        if writer is not None and writer.checkpoint_step != st.step:
+            checkpoints.write(st)  # the final (or interrupted) state, unless the last checkpoint is it
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, engine: dict | None = None) -> "Simulation":
         """Continue a run file from its checkpoint: same scene, bit-identical state.
 
         ``engine``: overrides of the scene's ``engine`` section (e.g. ``{"structure": "serial"}``);
-        the continuation is then bit-identical only if they match the original run's.
+        the continuation is then bit-identical only if they match the original run's. A damaged
+        checkpoint (failed checksum) is named in a warning and the older slot is used.
+
+        Raises:
+            RunFileError: not a run file, frames that are not the ones its writer recorded, no
+                checkpoint (with the reason), or no readable one.
         """
         with open_run(path) as h:
-            group = h["checkpoint"] if "checkpoint" in h else None
-            if group is None and "checkpoint_slots" in h:  # killed while relinking: take the newest complete slot
-                slots = [g for g in h["checkpoint_slots"].values() if g.attrs.get("complete", 0)]
-                group = max(slots, key=lambda g: int(g.attrs["step"]), default=None)
-            if group is None:
-                raise SceneError(f"{path}: has no checkpoint (written with output.checkpoint: false?)")
+            recorded_frames(h, path)  # refuses a file whose frames are not those its writer recorded
             scene = Scene(yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]), source=str(path))
-            state = State.from_group(group)
+            state = _read_checkpoint(h, path, scene)
         if engine:
             scene = scene.replace(engine=engine)
         return cls(scene, state=state)
+
+
+def _checkpoint_groups(h) -> list:
+    """The checkpoints to try, best first: the one ``/checkpoint`` links to, then the other complete
+    slots newest first (a writer killed while relinking leaves no link)."""
+    link = h.get("checkpoint", getlink=True)
+    target = link.path if isinstance(link, h5py.SoftLink) else None
+    linked = h["checkpoint"] if "checkpoint" in h else None
+    slots = [g for g in h["checkpoint_slots"].values() if g.attrs.get("complete", 0)] if "checkpoint_slots" in h \
+        else []
+    slots.sort(key=lambda g: int(g.attrs.get("step", -1)), reverse=True)
+    return ([linked] if linked is not None else []) + [g for g in slots if g.name != target]
+
+
+def _read_checkpoint(h, path, scene: Scene) -> State:
+    """The state of the newest readable checkpoint; a damaged one is named, and an older one used."""
+    groups = _checkpoint_groups(h)
+    if not groups:
+        if not scene["output"]["checkpoint"]:
+            why = "it was run with output.checkpoint: false"
+        else:
+            why = f"the run stopped before its first checkpoint (status {str(h.attrs.get('status', '?'))!r})"
+        raise RunFileError(f"{path}: has no checkpoint to resume from: {why}; start it again with "
+                           f"taichi-gran run (--overwrite replaces this file)")
+    errors = []
+    for g in groups:
+        try:
+            state = State.from_group(g)
+        except ValueError as e:
+            errors.append(str(e))
+            continue
+        if errors:
+            warnings.warn(f"{errors[0]}; resuming from the older checkpoint at step {state.step}", RuntimeWarning,
+                          stacklevel=3)
+        return state
+    raise RunFileError(f"{path}: no readable checkpoint: " + "; ".join(errors))

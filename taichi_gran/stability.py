@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from .scene import Scene
+from .scene import Scene, radius_range
 from .state import sphere_mass
 
 
@@ -23,7 +23,7 @@ def stability_limits(scene: Scene) -> dict[str, float]:
         dict: term name → limit.
     """
     sp = scene["species"]
-    masses = [sphere_mass(s["radius"], s["density"]) for s in sp]
+    masses = [sphere_mass(radius_range(s)[0], s["density"]) for s in sp]  # the lightest disk of each species
     c = scene["contact"]
     meff = min(a * b / (a + b) for a in masses for b in masses)
     lim = {"contact normal": 2.0 / math.sqrt(c["kn"] / meff)}
@@ -57,7 +57,7 @@ def plate_rests(scene: Scene) -> list[str]:
     if pl is None:
         return out
     for sp in scene["species"]:
-        crit = 2.0 * math.sqrt(pl["kn"] / sphere_mass(sp["radius"], sp["density"]))
+        crit = 2.0 * math.sqrt(pl["kn"] / sphere_mass(radius_range(sp)[0], sp["density"]))
         if sp["plate"] and pl["gamma_n"] < crit:
             out.append(f"plate.gamma_n = {pl['gamma_n']:g}: the plate's normal contact must be overdamped for "
                        f"species {sp['name']} (gamma_n >= 2 sqrt(kn/m) = {crit:.4g}) so that it rests under m g")

@@ -8,16 +8,21 @@ counter. :meth:`State.snapshot` / :meth:`State.restore` and the checkpoint group
 file hold exactly these arrays, so a resumed run continues bit for bit.
 
 Particles are kept in a spatially sorted internal order (better cache use, see
-``shared/docs/taichi-cpu-notes.md``); ``tag[k]`` is the id (index in the initial state)
+``docs/taichi-cpu-notes.md``); ``tag[k]`` is the id (index in the initial state)
 of internal particle k, and every output is written in id order.
 """
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
 
 from .neighbours import capacity_bound
+
+if TYPE_CHECKING:
+    import h5py
 
 #: LAMMPS ``fix nve/sphere`` moment of inertia factor: I = 0.4 m R² (``INERTIA``).
 INERTIA = 0.4
@@ -26,11 +31,11 @@ DYNAMIC = ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_h
 STATIC = ("tag", "species", "radius", "mass")
 
 
-def spatial_order(x: np.ndarray, box, cutoff: float) -> np.ndarray:
+def spatial_order(x: ArrayLike, box: Sequence[float], cutoff: float) -> np.ndarray:
     """np.ndarray: particle order along the cell grid (cells of side ≥ ``cutoff``, serpentine rows).
 
     Consecutive particles are then spatial neighbours, so a particle's partners sit close
-    in memory (``shared/docs/taichi-cpu-notes.md``: unsorted was 1.5× slower from N = 10,000).
+    in memory (``docs/taichi-cpu-notes.md``: unsorted was 1.5× slower from N = 10,000).
     """
     x = np.asarray(x, dtype=np.float64)
     lx, ly = box
@@ -56,8 +61,9 @@ class State:
             or a restore); otherwise the next run starts with a setup force evaluation.
     """
 
-    def __init__(self, box, x, image, v, w, radius, mass, species, tag, dtype=np.float64, capacity=None,
-                 skin=0.3):
+    def __init__(self, box: Sequence[float], x: ArrayLike, image: ArrayLike, v: ArrayLike, w: ArrayLike,
+                 radius: ArrayLike, mass: ArrayLike, species: ArrayLike, tag: ArrayLike,
+                 dtype: DTypeLike = np.float64, capacity: int | None = None, skin: float = 0.3) -> None:
         n = len(radius)
         self.dtype = np.dtype(dtype)
         # the box in the state's precision: kernels and unwrapped output must use the same L
@@ -84,8 +90,9 @@ class State:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_id_order(cls, box, x_wrapped, image, v, w, radius, density, species, cutoff, dtype=np.float64,
-                      capacity=None, skin=0.3):
+    def from_id_order(cls, box: Sequence[float], x_wrapped: ArrayLike, image: ArrayLike, v: ArrayLike,
+                      w: ArrayLike, radius: ArrayLike, density: ArrayLike, species: ArrayLike, cutoff: float,
+                      dtype: DTypeLike = np.float64, capacity: int | None = None, skin: float = 0.3) -> State:
         """Build a state from arrays in id order, sorting particles by grid cell.
 
         Args:
@@ -122,7 +129,7 @@ class State:
         nb_hist[:, :k] = self.nb_hist
         self.nb_j, self.nb_hist = nb_j, nb_hist
 
-    def _entries(self):
+    def _entries(self) -> tuple[np.ndarray, np.ndarray]:
         """(owner, slot): index pairs of every used neighbour-list entry, in list order."""
         owner = np.repeat(np.arange(self.n), self.nb_count)
         slot = np.arange(len(owner)) - np.repeat(np.cumsum(self.nb_count) - self.nb_count, self.nb_count)
@@ -166,7 +173,7 @@ class State:
         self.nb_count = count
 
     # ------------------------------------------------------------------ views in id order
-    def _by_id(self, a):
+    def _by_id(self, a: np.ndarray) -> np.ndarray:
         out = np.empty_like(a)
         out[self.tag] = a
         return out
@@ -192,7 +199,7 @@ class State:
         """np.ndarray: (N,) species index in id order."""
         return self._by_id(self.species)
 
-    def contact_pairs(self):
+    def contact_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """Touching pairs and their history, in ids (a diagnostic; plain NumPy).
 
         Returns:
@@ -210,41 +217,43 @@ class State:
         return ids.astype(np.int64), self.nb_hist[owner[touching], slot[touching]].astype(np.float64)
 
     # ------------------------------------------------------------------ snapshot / restore
-    def snapshot(self) -> dict:
+    def snapshot(self) -> dict[str, Any]:
         """dict: copies of every dynamic array plus the step counter (exact, for restore)."""
         snap = {k: getattr(self, k).copy() for k in DYNAMIC}
         snap["step"] = self.step
         snap["forces_valid"] = self.forces_valid
         return snap
 
-    def restore(self, snap: dict) -> None:
+    def restore(self, snap: dict[str, Any]) -> None:
         """Return to a :meth:`snapshot` (taken with the current table capacity)."""
         for k in DYNAMIC:
             getattr(self, k)[...] = snap[k]
         self.step = int(snap["step"])
         self.forces_valid = bool(snap["forces_valid"])
 
-    def to_group(self, g) -> None:
+    def to_group(self, g: h5py.Group) -> None:
         """Write the complete state (internal order) into an h5py group.
 
         Datasets of unchanged shape and type are overwritten in place, so rewriting a checkpoint
-        does not grow the file (HDF5 does not reuse the space of deleted datasets).
+        does not grow the file (HDF5 does not reuse the space of deleted datasets). Every dataset
+        carries a Fletcher-32 checksum, so a damaged checkpoint is detected when it is read (one
+        written by an older version without checksums is replaced once by one with them).
         """
         for k in DYNAMIC + STATIC:
             a = getattr(self, k)
-            if k in g and g[k].shape == a.shape and g[k].dtype == a.dtype:
+            if k in g and g[k].shape == a.shape and g[k].dtype == a.dtype and g[k].fletcher32:
                 g[k][...] = a
                 continue
             if k in g:
                 del g[k]
-            g.create_dataset(k, data=a)
+            g.create_dataset(k, data=a, fletcher32=True)
         g.attrs["step"] = self.step
         g.attrs["forces_valid"] = int(self.forces_valid)
         g.attrs["box"] = np.array(self.box)
         g.attrs["dtype"] = self.dtype.name
 
     @classmethod
-    def from_group(cls, g) -> "State":
+    def from_group(cls, g: h5py.Group) -> State:
         """Read a state written by :meth:`to_group`, bit for bit.
 
         Raises:
@@ -259,7 +268,11 @@ class State:
         st.box = tuple(float(b) for b in g.attrs["box"])
         st.dtype = np.dtype(str(g.attrs["dtype"]))
         for k in DYNAMIC + STATIC:
-            setattr(st, k, np.ascontiguousarray(g[k][...]))
+            try:
+                setattr(st, k, np.ascontiguousarray(g[k][...]))
+            except OSError as e:  # a failed Fletcher-32 checksum, or an unreadable chunk
+                why = "checksum mismatch (the data are damaged)" if "filter" in str(e) else str(e).splitlines()[0]
+                raise ValueError(f"{g.file.filename}: checkpoint {g.name}/{k}: {why}") from None
         st.step = int(g.attrs["step"])
         st.forces_valid = bool(g.attrs["forces_valid"])
         return st

@@ -20,17 +20,19 @@ import copy
 import hashlib
 import itertools
 import json
+import logging
 import math
 import os
 import re
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import yaml
 
-from .scene import PLATE, SECTIONS, Scene, SceneError
+from .scene import PLATE, SECTIONS, Scene, SceneError, resolve
+
+log = logging.getLogger(__name__)
 
 #: Top-level scene keys a sweep may set (``name`` is the sweep's label, never a parameter).
 SETTABLE_TOP = list(SECTIONS) + ["species", "plate"]
@@ -292,8 +294,13 @@ def run_point(task: dict) -> dict:
         scene = Scene.from_dict(task["scene"], source=task["label"])
         cycles = scene["output"]["cycles"] if task["cycles"] is None else int(task["cycles"])
         summary["cycles"] = cycles
-        sim = Simulation(scene)  # initialises Taichi in this worker on its first point
-        sim.run(cycles=cycles, out=task["path"], overwrite=task["overwrite"])
+        if task.get("resume"):  # an unfinished run of this point: continue it from its checkpoint
+            sim = Simulation.from_checkpoint(task["path"])
+            left = cycles * scene.steps_per_cycle - int(sim.state.step)
+            sim.run(steps=max(left, 0), out=task["path"], append=True)
+        else:
+            sim = Simulation(scene)  # initialises Taichi in this worker on its first point
+            sim.run(cycles=cycles, out=task["path"], overwrite=task["overwrite"])
         summary["status"] = "complete"
     except (SimulationError, SceneError) as e:
         summary["status"] = f"failed: {e}"
@@ -310,13 +317,31 @@ def run_point(task: dict) -> dict:
 
 
 # --------------------------------------------------------------------------- driver side
-def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, str | None]:
-    """What is at ``path``: ('missing'|'complete'|'incomplete'|'different', reason).
+def _same_run(stored: dict, scene_data: dict) -> bool:
+    """Whether a stored resolved scene describes the same run as ``scene_data``.
 
-    'different' is a complete run of another scene or length: not skipped and not
+    The stored scene is resolved again first, so a file written before a new scene key
+    existed (its default then fills in) still matches; engine settings (threads, arch,
+    structure) change the trajectory in round-off only and are not compared.
+    """
+    try:
+        stored = resolve(stored, "stored scene")
+    except SceneError:
+        return False
+    strip = lambda d: {k: v for k, v in d.items() if k != "engine"}  # noqa: E731
+    return strip(stored) == strip(scene_data)
+
+
+def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, str | None]:
+    """What is at ``path``: ('missing'|'complete'|'resumable'|'incomplete'|'different', reason).
+
+    'resumable' is an unfinished run of the same scene with a checkpoint (continued, not
+    rerun); 'different' is a complete run of another scene or length: not skipped and not
     silently replaced (only ``overwrite`` replaces it).
     """
     import h5py
+
+    from .storage import recorded_frames
 
     if not path.exists():
         return "missing", None
@@ -324,16 +349,16 @@ def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, st
         with h5py.File(path, "r") as h:
             status = str(h.attrs.get("status", ""))
             stored = yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"])
-            nframes = h["particles/all/position/step"].shape[0]
+            nframes = recorded_frames(h, path)  # damaged frames: rerun it
+            has_checkpoint = "checkpoint" in h or "checkpoint_slots" in h
     except Exception:
         return "incomplete", None  # unreadable (a writer killed mid-flush): rerun it
-    if status != "complete":
-        return "incomplete", None
-    # engine settings (threads, arch, structure) change the trajectory in round-off only
-    strip = lambda d: {k: v for k, v in d.items() if k != "engine"}  # noqa: E731
-    if strip(stored) != strip(scene_data):
-        return "different", "exists as a complete run of a different scene"
     want = cycles * scene_data["output"]["frames_per_cycle"] + 1
+    if status != "complete":
+        resumable = has_checkpoint and nframes <= want and _same_run(stored, scene_data)
+        return ("resumable" if resumable else "incomplete"), None
+    if not _same_run(stored, scene_data):
+        return "different", "exists as a complete run of a different scene"
     if nframes != want:
         return "different", f"exists as a complete run with {nframes} frames, not the {want} asked for"
     return "complete", None
@@ -416,8 +441,9 @@ def run_sweep(base: Scene, settings: dict[str, list], seeds: int = 1, out_dir: s
         path = out / f"{label}.h5"
         params = _jsonable(_parameters(scene, keys))
         task = {"label": label, "scene": data, "path": str(path), "cycles": n_cycles, "analyze": bool(analyze),
-                "overwrite": bool(overwrite), "parameters": params}
+                "overwrite": bool(overwrite), "parameters": params, "resume": False}
         state, reason = ("missing", None) if overwrite else _existing_status(path, data, n_cycles)
+        task["resume"] = state == "resumable"
         if state == "complete":
             summaries[label] = _skipped_summary(task, previous.get(label), analyze)
         elif state == "different":
@@ -517,12 +543,14 @@ def _line(s: dict) -> str:
     return "  ".join(parts)
 
 
-def sweep_from_cli(args) -> int:
-    """``taichi-gran sweep``: run the sweep and print one line per finished point.
+def sweep_from_cli(args, emit: Callable[[str], None] | None = None) -> int:
+    """``taichi-gran sweep``: run the sweep and report one line per finished point.
 
     Args:
         args: argparse namespace with scene, set, seeds, out, cycles, scheduler, workers
             (and optionally overwrite, analyze).
+        emit: called with the line of each finished point (the CLI prints it on stdout);
+            None logs it (logger ``taichi_gran.sweep``, level INFO).
 
     Returns:
         int: 0 if every point is complete, 3 if any failed.
@@ -541,16 +569,19 @@ def sweep_from_cli(args) -> int:
         raise ValueError(f"--workers = {args.workers}: must be >= 1")
     n = len(expand_grid(base, settings, args.seeds))  # validates before any cluster starts
     where = args.scheduler or f"a local cluster of {args.workers} worker processes"
-    print(f"taichi-gran: sweep of {base['name']}: {n} points on {where} -> {args.out}", file=sys.stderr)
+    log.info("sweep of %s: %d points on %s -> %s", base["name"], n, where, args.out)
 
     def report(s):
-        print(_line(s), flush=True)
+        if emit is None:
+            log.info("%s", _line(s))
+        else:
+            emit(_line(s))
 
     results = run_sweep(base, settings, seeds=args.seeds, out_dir=args.out, cycles=args.cycles,
                         scheduler=args.scheduler, n_workers=args.workers,
                         analyze=getattr(args, "analyze", True), overwrite=getattr(args, "overwrite", False),
                         callback=report)
     failed = [s for s in results if s["status"] != "complete"]
-    print(f"taichi-gran: sweep done: {len(results) - len(failed)} complete, {len(failed)} failed; "
-          f"summaries in {Path(args.out) / 'sweep.json'}", file=sys.stderr)
+    log.info("sweep done: %d complete, %d failed; summaries in %s", len(results) - len(failed), len(failed),
+             Path(args.out) / "sweep.json")
     return 3 if failed else 0

@@ -65,7 +65,7 @@ def _pair_kernel(inp: ti.types.ndarray(), out: ti.types.ndarray(), update: ti.te
 
 
 def oracle_pair(d, vi, vj, wi, wj, ri, rj, mi, mj, xi, kn, kt, gn, gt, mu, dt, update=True):
-    """gran/hooke/history for one pair, written plainly from shared/docs/force-law.md."""
+    """gran/hooke/history for one pair, written plainly from docs/force-law.md."""
     r = np.linalg.norm(d)
     n = d / r
     meff = mi * mj / (mi + mj)

@@ -257,7 +257,7 @@ def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_pa
 
     def read(name):
         with h5py.File(files[name]) as h:
-            return h["particles/all/position/value"][...], h["observables/tracers/position"][...]
+            return h["particles/all/position/value"][...], h["particles/tracers/position/value"][...]
 
     (xa, ta), (xb, tb), (xs, ts) = read("split_a"), read("split_b"), read("serial")
     assert np.array_equal(xa, xb) and np.array_equal(ta, tb)
@@ -279,7 +279,7 @@ def test_split_structure_matches_serial_for_the_surface_system():
     """The plate history is per particle and is updated by the thread that owns the particle: the
     surface system (Fig. 4 scene, N = 300, 3000 steps) on the split structure follows the serial one to
     round-off in positions and plate histories, with the same rebuilds."""
-    base = Scene.from_yaml(Path(__file__).parent.parent / "scenes" / "surface_fig4_phi0825_F0_middle.yaml")
+    base = Scene.from_yaml(Path(__file__).parent.parent / "scenes" / "surface_fig4_phi0825.yaml")
     base = base.replace(system={"n": 300}, output={"tracers": []})
     runs = {}
     for structure in ("serial", "split"):

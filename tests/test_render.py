@@ -249,3 +249,18 @@ def test_gif_and_tracer_paths(tmp_path):
     for x in (3.0, 6.0):
         assert np.abs(last[49, int(x * 10)].astype(int) - tracer).max() <= 1
     assert last[20, 30].min() == 255  # away from the path: background
+
+
+def test_speed_colour_of_a_positions_only_run_names_the_missing_field(tmp_path):
+    """A run with output.fields: [position] renders by species or displacement; color='speed'
+    needs the velocities it did not store and says so."""
+    from taichi_gran import Scene, Simulation
+
+    run = tmp_path / "slim.h5"
+    scene = {"name": "slim", "system": {"n": 60, "phi": 0.8, "seed": 2},
+             "output": {"cycles": 1, "fields": ["position"]}}
+    Simulation(Scene.from_dict(scene)).run(out=run)
+    assert len(render_run(run, frames="-1", out_dir=tmp_path, size=60, color="displacement")) == 1
+    with pytest.raises(RenderError, match=r"slim\.h5: stores no velocity frames \(it was run with output\.fields = "
+                                          r"\[position\]\), needed for color='speed'"):
+        render_run(run, frames="-1", out_dir=tmp_path, size=60, color="speed")

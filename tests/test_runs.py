@@ -9,6 +9,7 @@ import yaml
 
 from taichi_gran import Scene, Simulation
 from taichi_gran._taichi import available_cpus
+from taichi_gran import storage
 from taichi_gran.storage import read_frame
 
 SMALL = {"name": "small", "system": {"n": 120, "phi": 0.80, "seed": 3},
@@ -38,11 +39,85 @@ def test_run_file_layout(tmp_path):
         resolved = yaml.safe_load(p.attrs["scene_yaml"])
         assert resolved["contact"]["kt"] == pytest.approx(2 / 7 * 1000)  # defaults filled in
         assert list(p.attrs["species_names"]) == ["small", "large"]
-        tr = h["observables/tracers"]
-        assert tr["position"].shape == (3000, 2, 2) and list(tr["id"][...]) == [0, 7]
+        tr = h["particles/tracers"]
+        assert tr["position/value"].shape == (3000, 2, 2) and list(tr["id"][...]) == [0, 7]
+        assert list(tr["velocity/step"][[0, -1]]) == [1, 3000] and tr.attrs["samples_written"] == 3000
         # tracer samples at cycle ends equal the stroboscopic frames
-        np.testing.assert_array_equal(tr["position"][999], part["position/value"][1][[0, 7]])
-        assert "checkpoint" in h
+        np.testing.assert_array_equal(tr["position/value"][999], part["position/value"][1][[0, 7]])
+        assert "checkpoint" in h and "observables" not in h
+
+
+def test_h5md_header_units_box_and_compression(tmp_path, monkeypatch):
+    """H5MD 1.1: fixed-length author/creator strings (the author from $TAICHI_GRAN_AUTHOR), the
+    units module with reduced-unit ``unit`` attributes, a box in every particles group (the
+    tracers' is a hard link to the frames' box), and frame and tracer values chunked, shuffled,
+    deflated and checksummed."""
+    monkeypatch.setenv("TAICHI_GRAN_AUTHOR", "A. Physicist")
+    out = tmp_path / "r.h5"
+    Simulation(Scene.from_dict(dict(SMALL, output=dict(SMALL["output"], cycles=1)))).run(out=out)
+    with h5py.File(out) as h:
+        for group, key, text in (("h5md/author", "name", b"A. Physicist"), ("h5md/creator", "name", b"taichi_gran")):
+            attr = h[group].attrs.get_id(key)
+            assert attr.dtype.kind == "S" and h[group].attrs[key] == text  # fixed-length, not variable
+        assert h["h5md/creator"].attrs.get_id("version").dtype.kind == "S"
+        assert list(h["h5md/modules/units"].attrs["version"]) == [1, 0]
+        units = {"particles/all/position/value": "d", "particles/all/velocity/value": "d T-1",
+                 "particles/all/angular_velocity/value": "T-1", "particles/all/position/time": "T",
+                 "particles/all/box/edges": "d", "particles/all/radius": "d",
+                 "particles/tracers/position/value": "d", "particles/tracers/velocity/value": "d T-1",
+                 "particles/tracers/velocity/time": "T"}
+        for key, unit in units.items():
+            assert h[key].attrs["unit"] == unit, key
+        assert h["particles/tracers/box"] == h["particles/all/box"]  # one group, two names
+        for key in ("particles/tracers/position/value", "particles/tracers/velocity/value"):
+            ds = h[key]
+            assert (ds.compression, ds.shuffle, ds.fletcher32) == ("gzip", True, True), key
+        for key in ("particles/all/position/value", "particles/all/velocity/value",
+                    "particles/all/angular_velocity/value"):  # frames: checksummed, not compressed
+            ds = h[key]
+            assert (ds.compression, ds.fletcher32) == (None, True), key
+        assert h["particles/all/position/value"].chunks == (1, 120, 2)  # one chunk per frame
+        assert h["particles/tracers/position/value"].chunks == (1000, 2, 2)  # one per frame interval
+    monkeypatch.delenv("TAICHI_GRAN_AUTHOR")
+    assert storage.author_name() not in ("", "taichi_gran user")
+
+
+def test_frames_and_compressed_tracers_round_trip_exactly(tmp_path):
+    """The frames and the compressed tracer samples hold the engine's float64 values bit for bit: the
+    last frame equals the (uncompressed) checkpoint's state, the tracer samples the frames."""
+    out = tmp_path / "r.h5"
+    sim = Simulation(Scene.from_dict(SMALL))
+    sim.run(out=out)
+    last = read_frame(out, -1)
+    st = Simulation.from_checkpoint(out).state
+    assert np.array_equal(last["position"], st.unwrapped_positions())
+    assert np.array_equal(last["velocity"], st.velocities())
+    assert np.array_equal(last["angular_velocity"], st.angular_velocities())
+    assert np.array_equal(last["position"], sim.state.unwrapped_positions())
+    with h5py.File(out) as h:
+        tr = h["particles/tracers"]
+        assert np.array_equal(tr["position/value"][-1], last["position"][[0, 7]])
+        assert np.array_equal(tr["velocity/value"][-1], last["velocity"][[0, 7]])
+
+
+def test_layout_reads_with_pyh5md(tmp_path):
+    """pyh5md (where installed) opens the file as H5MD and reads every particles group's elements."""
+    pyh5md = pytest.importorskip("pyh5md")
+    out = tmp_path / "r.h5"
+    Simulation(Scene.from_dict(dict(SMALL, output=dict(SMALL["output"], cycles=1)))).run(out=out)
+    with pyh5md.File(str(out), "r") as f:
+        assert sorted(f["particles"]) == ["all", "tracers"]
+        for name in ("all", "tracers"):
+            group = f.particles_group(name)
+            assert group["box"].attrs["dimension"] == 2 and "edges" in group["box"]
+            for key in ("position", "velocity"):
+                element = pyh5md.element(group, key)
+                assert element.element_type == "TimeElement"
+                assert element.value.shape[0] == element.step.shape[0] == element.time.shape[0]
+        ids = pyh5md.element(f.particles_group("tracers"), "id")
+        assert ids.element_type == "FixedElement" and list(ids.value[()]) == [0, 7]
+        spins = pyh5md.element(f.particles_group("all"), "angular_velocity")
+        assert spins.value.shape == (2, 120)
 
 
 def test_identical_reruns_are_bit_identical(tmp_path):
@@ -71,7 +146,8 @@ def test_resume_from_checkpoint_is_bit_identical(tmp_path):
     with h5py.File(part) as h:
         assert h.attrs["status"] == "complete"
         assert list(h["particles/all/position/step"][...]) == [0, 1000, 2000, 3000, 4000]
-        assert h["observables/tracers/step"][-1] == 4000 and h["observables/tracers/step"].shape == (4000,)
+        assert h["particles/tracers/position/step"][-1] == 4000
+        assert h["particles/tracers/position/step"].shape == h["particles/tracers/velocity/time"].shape == (4000,)
 
 
 def test_start_from_stored_frame_and_refuse_overwrite(tmp_path):
@@ -128,8 +204,8 @@ def test_resume_after_a_crash_truncates_to_the_checkpoint_and_matches(tmp_path, 
     for k, v in frames(full).items():
         assert np.array_equal(v, frames(crashed)[k]), k
     with h5py.File(full) as a, h5py.File(crashed) as b:
-        for k in ("step", "position", "velocity"):
-            assert np.array_equal(a[f"observables/tracers/{k}"][...], b[f"observables/tracers/{k}"][...]), k
+        for k in ("position/step", "position/value", "velocity/time", "velocity/value"):
+            assert np.array_equal(a[f"particles/tracers/{k}"][...], b[f"particles/tracers/{k}"][...]), k
         assert b.attrs["status"] == "complete"
 
 
@@ -206,3 +282,36 @@ def test_cli_engine_overrides_run_split_and_resume_serial(tmp_path, capsys):
         assert list(h["particles/all/position/step"][...]) == [0, 1000, 2000]
     assert main(["run", str(scene), "--out", str(tmp_path), "--structure", "omp", "--overwrite", "--quiet"]) == 2
     assert "engine.structure = 'omp'" in capsys.readouterr().err
+
+
+def test_positions_only_frames_analyse_and_resume_bit_identically(tmp_path):
+    """output.fields: [position] stores only positions in the frames (the checkpoint still holds the
+    full state): analysis reads it, resume continues it bit-identically to a full-fields run, and a
+    reader that needs velocities names the missing field."""
+    from taichi_gran.analysis import read_run
+    from taichi_gran.scene import SceneError
+
+    slim = dict(SMALL, output=dict(SMALL["output"], fields=["position"]))
+    full, part = tmp_path / "full.h5", tmp_path / "slim.h5"
+    Simulation(Scene.from_dict(SMALL)).run(cycles=3, out=full)
+    Simulation(Scene.from_dict(slim)).run(cycles=2, out=part)
+    with h5py.File(part) as h:
+        assert list(h["particles/all"]) == ["box", "position", "radius", "species"]
+        assert list(h["particles/all"].attrs["fields"]) == [b"position"]
+    Simulation.from_checkpoint(part).run(cycles=1, out=part, append=True)
+    with h5py.File(full) as a, h5py.File(part) as b:
+        assert np.array_equal(a["particles/all/position/value"][...], b["particles/all/position/value"][...])
+        assert np.array_equal(a["particles/tracers/velocity/value"][...], b["particles/tracers/velocity/value"][...])
+        for k in a["checkpoint"]:  # the same state, bit for bit
+            assert np.array_equal(a["checkpoint"][k][...], b["checkpoint"][k][...]), k
+    run = read_run(part)
+    assert run.n_frames == 4 and run.status == "complete" and run.tracers["position"].shape == (3000, 2, 2)
+    last = read_frame(part, -1)
+    assert last["velocity"] is None and last["angular_velocity"] is None and last["step"] == 3000
+    keep = {"name": "from_slim", "initial": {"source": "hdf5", "path": str(part), "velocity": "keep"},
+            "output": {"cycles": 1}}
+    with pytest.raises(SceneError, match=r"slim\.h5: stores no velocity frames .*output\.fields = \[position\].*"
+                                         r"initial\.velocity = 'keep'"):
+        Simulation(Scene.from_dict(keep))
+    zero = Simulation(Scene.from_dict(dict(keep, initial=dict(keep["initial"], velocity="zero"))))
+    assert np.array_equal(zero.state.unwrapped_positions(), last["position"])

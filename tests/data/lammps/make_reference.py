@@ -1,7 +1,7 @@
 """Regenerate the LAMMPS reference trajectories in this folder.
 
 Run from the repository root with the LAMMPS venv's Python (LAMMPS is never needed by the
-tests; see /work/shared/docs/lammps.md for the install)::
+tests; see docs/lammps.md for the install)::
 
     python3 -m venv .lammps-venv && .lammps-venv/bin/pip install lammps mpich numpy
     .lammps-venv/bin/python tests/data/lammps/make_reference.py

@@ -1,0 +1,265 @@
+"""taichi_gran.export: run files to GSD, LAMMPS data, LAMMPS dump and XYZ, read back."""
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from taichi_gran import Scene, Simulation
+from taichi_gran.cli import main
+from taichi_gran.export import ExportError, export_run, wrap
+from taichi_gran.lammps_io import read_data
+
+SMALL = {"name": "export_small", "system": {"n": 60, "phi": 0.80, "seed": 5},
+         "contact": {"mu": 1.0}, "output": {"cycles": 3}}
+# images added to the unwrapped positions of the "wandered" copy, so that exports need image flags
+SHIFTS = np.array([-2, -1, 0, 1, 2, 3])
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    """A 60-disk, 3-cycle run written by the real writer, and a copy whose disks wandered
+    several box lengths (the same wrapped state, non-zero images)."""
+    d = tmp_path_factory.mktemp("export")
+    path = d / "small.h5"
+    Simulation(Scene.from_dict(SMALL)).run(out=path)
+    wandered = d / "wandered.h5"
+    shutil.copy(path, wandered)
+    with h5py.File(wandered, "r+") as h:
+        box = h["particles/all/box/edges"][...]
+        pos = h["particles/all/position/value"]
+        n = pos.shape[1]
+        images = np.stack([SHIFTS[np.arange(n) % 6], SHIFTS[(np.arange(n) // 6) % 6]], axis=1)
+        pos[...] = pos[...] + images * box
+    return path, wandered
+
+
+def stored(path):
+    """Frames and constants of a run file, straight from HDF5."""
+    with h5py.File(path) as h:
+        part = h["particles/all"]
+        scene = yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"])
+        return {"position": part["position/value"][...], "velocity": part["velocity/value"][...],
+                "omega": part["angular_velocity/value"][...], "step": part["position/step"][...],
+                "time": part["position/time"][...], "box": part["box/edges"][...],
+                "species": part["species"][...], "radius": part["radius"][...],
+                "density": np.array([sp["density"] for sp in scene["species"]])[part["species"][...]],
+                "names": [sp["name"] for sp in scene["species"]]}
+
+
+def test_wrap_gives_box_coordinates_and_images(rng):
+    box = np.array([7.5, 3.25])
+    x = rng.uniform(-30, 30, (500, 2))
+    x[0] = (0.0, 3.25)  # on the edges
+    x[1] = (-7.5, -1e-17)  # just below an edge: round-off must not give L
+    wrapped, image = wrap(x, box)
+    assert image.dtype == np.int64
+    assert np.all(wrapped >= 0) and np.all(wrapped < box)
+    np.testing.assert_allclose(wrapped + image * box, x, rtol=0, atol=1e-13)
+    assert list(image[0]) == [0, 1] and list(wrapped[0]) == [0.0, 0.0]
+
+
+def test_gsd_round_trip(run_file, tmp_path):
+    gsd_hoomd = pytest.importorskip("gsd.hoomd")
+    src = run_file[1]
+    ref = stored(src)
+    out, count = export_run(src, "gsd", tmp_path / "t.gsd")
+    assert count == len(ref["step"]) == 4
+    with gsd_hoomd.open(out, "r") as traj:
+        assert len(traj) == 4
+        for f, frame in enumerate(traj):
+            c, p = frame.configuration, frame.particles
+            assert c.dimensions == 2 and c.step == ref["step"][f]
+            np.testing.assert_allclose(c.box, [*ref["box"], 0, 0, 0, 0], rtol=1e-7)
+            assert p.N == 60 and p.types == ref["names"]
+            np.testing.assert_array_equal(p.typeid, ref["species"])
+            np.testing.assert_allclose(p.diameter, 2 * ref["radius"], rtol=1e-7)
+            assert np.all(p.position[:, 2] == 0) and np.all(p.image[:, 2] == 0)
+            half = ref["box"] / 2
+            assert np.all(np.abs(p.position[:, :2]) <= half)
+            unwrapped = p.position[:, :2].astype(float) + half + p.image[:, :2] * ref["box"]
+            np.testing.assert_allclose(unwrapped, ref["position"][f], rtol=0, atol=1e-5)
+            assert np.any(p.image[:, :2] != 0)
+            np.testing.assert_allclose(p.velocity[:, :2], ref["velocity"][f], rtol=1e-6, atol=1e-6)
+            np.testing.assert_array_equal(frame.log["particles/taichi_gran/angular_velocity"], ref["omega"][f])
+            mass = 4 * np.pi / 3 * ref["density"] * ref["radius"] ** 3
+            np.testing.assert_allclose(p.mass, mass, rtol=1e-6)
+            np.testing.assert_allclose(p.moment_inertia[:, 2], 0.4 * mass * ref["radius"] ** 2, rtol=1e-6)
+
+
+def test_lammps_data_round_trip_through_our_reader(run_file, tmp_path):
+    src = run_file[1]
+    ref = stored(src)
+    out, count = export_run(src, "lammps-data", tmp_path / "last.data")  # default: the last frame
+    assert count == 1
+    d = read_data(out)
+    assert d.n == 60 and d.n_types == 2 and d.has_velocities
+    np.testing.assert_array_equal(d.ids, np.arange(1, 61))
+    np.testing.assert_array_equal(d.types, ref["species"] + 1)
+    np.testing.assert_array_equal(d.radius, ref["radius"])
+    np.testing.assert_array_equal(d.density, ref["density"])
+    np.testing.assert_array_equal(d.box_length, ref["box"])
+    np.testing.assert_allclose(d.x_unwrapped, ref["position"][-1], rtol=0, atol=1e-12)
+    assert np.any(d.image != 0)
+    np.testing.assert_array_equal(d.v, ref["velocity"][-1])
+    np.testing.assert_array_equal(d.omega, ref["omega"][-1])
+    export_run(src, "lammps-data", tmp_path / "first.data", frames="0")
+    np.testing.assert_allclose(read_data(tmp_path / "first.data").x_unwrapped, ref["position"][0], rtol=0, atol=1e-12)
+
+
+def read_dump(path):
+    """Blocks of a LAMMPS text dump: (timestep, box bounds, {column: values})."""
+    lines = open(path).read().splitlines()
+    blocks, i = [], 0
+    while i < len(lines):
+        assert lines[i] == "ITEM: TIMESTEP"
+        step = int(lines[i + 1])
+        assert lines[i + 2] == "ITEM: NUMBER OF ATOMS"
+        n = int(lines[i + 3])
+        assert lines[i + 4] == "ITEM: BOX BOUNDS pp pp pp"
+        bounds = np.array([[float(v) for v in lines[i + 5 + k].split()] for k in range(3)])
+        header = lines[i + 8].split()
+        assert header[:2] == ["ITEM:", "ATOMS"]
+        rows = np.array([[float(v) for v in line.split()] for line in lines[i + 9: i + 9 + n]])
+        blocks.append((step, bounds, dict(zip(header[2:], rows.T))))
+        i += 9 + n
+    return blocks
+
+
+def test_lammps_dump_round_trip(run_file, tmp_path):
+    src = run_file[1]
+    ref = stored(src)
+    out, count = export_run(src, "lammps-dump", tmp_path / "t.dump", frames="1:")
+    assert count == 3
+    blocks = read_dump(out)
+    assert [b[0] for b in blocks] == list(ref["step"][1:])
+    for f, (step, bounds, cols) in zip(range(1, 4), blocks):
+        assert list(cols)[:8] == ["id", "type", "x", "y", "z", "vx", "vy", "vz"]
+        assert {"radius", "ix", "iy", "iz", "mass", "omegaz"} <= set(cols)
+        np.testing.assert_array_equal(bounds[:2, 1], ref["box"])
+        np.testing.assert_array_equal(cols["id"], np.arange(1, 61))
+        np.testing.assert_array_equal(cols["type"], ref["species"] + 1)
+        x = np.column_stack([cols["x"], cols["y"]])
+        image = np.column_stack([cols["ix"], cols["iy"]])
+        assert np.all(x >= 0) and np.all(x < ref["box"])
+        np.testing.assert_allclose(x + image * ref["box"], ref["position"][f], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(np.column_stack([cols["vx"], cols["vy"]]), ref["velocity"][f])
+        np.testing.assert_array_equal(cols["omegaz"], ref["omega"][f])
+        np.testing.assert_array_equal(cols["radius"], ref["radius"])
+        assert np.all(cols["z"] == 0) and np.all(cols["vz"] == 0) and np.all(cols["iz"] == 0)
+
+
+def test_xyz_round_trip(run_file, tmp_path):
+    src = run_file[0]
+    ref = stored(src)
+    out, count = export_run(src, "xyz", tmp_path / "t.xyz", frames="0,-1")
+    assert count == 2
+    lines = open(out).read().splitlines()
+    assert len(lines) == 2 * (60 + 2)
+    for block, f in ((lines[:62], 0), (lines[62:], 3)):
+        assert int(block[0]) == 60
+        assert f'Lattice="{float(ref["box"][0])!r} 0.0 0.0 0.0 {float(ref["box"][1])!r} 0.0' in block[1]
+        assert "Properties=species:S:1:pos:R:3:radius:R:1" in block[1] and f"Step={ref['step'][f]}" in block[1]
+        rows = [line.split() for line in block[2:]]
+        assert [r[0] for r in rows] == [ref["names"][s] for s in ref["species"]]
+        x = np.array([[float(r[1]), float(r[2])] for r in rows])
+        wrapped, _ = wrap(ref["position"][f], ref["box"])
+        np.testing.assert_array_equal(x, wrapped)
+        np.testing.assert_array_equal([float(r[4]) for r in rows], ref["radius"])
+
+
+def test_export_errors_are_clear(run_file, tmp_path):
+    src = run_file[0]
+    with pytest.raises(ExportError, match="selects 4 frames, but lammps-data holds one"):
+        export_run(src, "lammps-data", tmp_path / "x.data", frames="all")
+    with pytest.raises(ExportError, match="unknown format; allowed: gsd, lammps-data, lammps-dump, xyz"):
+        export_run(src, "pdb", tmp_path / "x.pdb")
+    with pytest.raises(ExportError, match="--frames '9'.*out of range"):
+        export_run(src, "xyz", tmp_path / "x.xyz", frames="9")
+    with pytest.raises(ExportError, match="no such file"):
+        export_run(tmp_path / "missing.h5", "xyz", tmp_path / "x.xyz")
+
+
+def test_cli_export(run_file, tmp_path, capsys):
+    src = str(run_file[0])
+    assert main(["export", src, "--format", "lammps-dump", "--frames", "-1", "--out", str(tmp_path / "a.dump")]) == 0
+    assert "wrote 1 frame" in capsys.readouterr().err
+    assert len(read_dump(tmp_path / "a.dump")) == 1
+    assert main(["export", src, "--format", "lammps-data", "--out", str(tmp_path / "a.data")]) == 0
+    assert read_data(tmp_path / "a.data").n == 60
+    assert main(["export", src, "--format", "lammps-data", "--frames", "0:2", "--out", str(tmp_path / "b.data")]) == 2
+    assert "holds one" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["export", src, "--format", "pdb", "--out", str(tmp_path / "a.pdb")])
+    assert e.value.code == 2
+    assert "invalid choice: 'pdb'" in capsys.readouterr().err
+
+
+def test_gsd_opens_in_freud(run_file, tmp_path):
+    """freud builds a 2D box from the GSD frame and finds each disk's contacts in it."""
+    freud = pytest.importorskip("freud")
+    gsd_hoomd = pytest.importorskip("gsd.hoomd")
+    out, _ = export_run(run_file[1], "gsd", tmp_path / "t.gsd", frames="-1")
+    with gsd_hoomd.open(out, "r") as traj:
+        frame = traj[0]
+    box = freud.box.Box.from_box(frame.configuration.box, dimensions=frame.configuration.dimensions)
+    assert box.is2D
+    np.testing.assert_allclose(box.unwrap(frame.particles.position, frame.particles.image)[:, :2]
+                               + [box.Lx / 2, box.Ly / 2], stored(run_file[1])["position"][-1], atol=1e-4)
+    nlist = freud.locality.AABBQuery(box, frame.particles.position).query(
+        frame.particles.position, {"r_max": 1.5, "exclude_ii": True}).toNeighborList()
+    assert len(nlist) > 0
+
+
+def test_gsd_opens_in_mdanalysis(run_file, tmp_path):
+    mda = pytest.importorskip("MDAnalysis")
+    out, _ = export_run(run_file[0], "gsd", tmp_path / "t.gsd")
+    u = mda.Universe(str(out))
+    assert u.atoms.n_atoms == 60 and len(u.trajectory) == 4
+
+
+def test_lammps_read_data_accepts_the_export(run_file, tmp_path):
+    """LAMMPS itself reads the data file (where the lammps module is installed)."""
+    lammps = pytest.importorskip("lammps")
+    out, _ = export_run(run_file[1], "lammps-data", tmp_path / "t.data")
+    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none"])
+    try:
+        for cmd in ("dimension 2", "atom_style sphere", "boundary p p p", f"read_data {out}"):
+            lmp.command(cmd)
+        assert lmp.get_natoms() == 60
+    finally:
+        lmp.close()
+
+
+def test_positions_only_runs_export_without_velocities(tmp_path, caplog):
+    """A run with output.fields: [position] has no velocities to export: every format leaves them
+    out (GSD without particles/velocity, the dump without vx/omegaz, the data file without its
+    Velocities section) and a warning names what is missing."""
+    import gsd.hoomd
+
+    path = tmp_path / "slim.h5"
+    Simulation(Scene.from_dict(dict(SMALL, output={"cycles": 1, "fields": ["position"]}))).run(out=path)
+    with caplog.at_level("WARNING", logger="taichi_gran.export"):
+        export_run(path, "gsd", tmp_path / "slim.gsd")
+    assert "stores no velocity or angular_velocity frames (output.fields = [position])" in caplog.text
+    with gsd.hoomd.open(tmp_path / "slim.gsd") as traj:
+        assert len(traj) == 2 and not np.any(traj[-1].particles.velocity)  # GSD's default: zeros
+        assert "particles/taichi_gran/angular_velocity" not in traj[-1].log
+        np.testing.assert_allclose(traj[-1].particles.position[:, :2] + traj[-1].particles.image[:, :2]
+                                   * stored_box(path) + stored_box(path) / 2,
+                                   read_positions(path)[-1], rtol=0, atol=1e-4)
+    export_run(path, "lammps-data", tmp_path / "slim.data")
+    assert not read_data(tmp_path / "slim.data").has_velocities
+    export_run(path, "lammps-dump", tmp_path / "slim.dump")
+    assert "ITEM: ATOMS id type x y z radius ix iy iz mass\n" in (tmp_path / "slim.dump").read_text()
+
+
+def stored_box(path):
+    with h5py.File(path) as h:
+        return h["particles/all/box/edges"][...]
+
+
+def read_positions(path):
+    with h5py.File(path) as h:
+        return h["particles/all/position/value"][...]

@@ -1,0 +1,74 @@
+"""`taichi-gran reproduce`: the whole pipeline for every figure on small systems, and its helpers."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from taichi_gran import reproduce as R
+
+
+def test_fit_slope_and_local_slope_recover_a_power_law():
+    m = np.arange(1, 500, dtype=float)
+    y = 3e-4 * m**1.3
+    assert R.fit_slope(m, y, 10, 300) == pytest.approx(1.3, rel=1e-12)
+    assert np.nanmax(np.abs(R.local_slope(m, y)[1:-1] - 1.3)) < 1e-10
+    assert np.isnan(R.fit_slope(m, y, 600, 900))  # no points in range
+
+
+def test_log_indices_cover_the_ends_without_repeats():
+    idx = R.log_indices(10001)
+    assert idx[0] == 0 and idx[-1] == 10000 and np.all(np.diff(idx) > 0)
+    assert set(range(11)) <= set(idx.tolist())
+    assert len(idx) < 120
+
+
+def test_table_round_trip(tmp_path):
+    cols = {"n": np.arange(4), "A": [1.0, 0.5, np.nan, 1e-9]}
+    back = R.read_table(R.write_table(tmp_path / "t.csv", cols))
+    np.testing.assert_array_equal(back["n"], [0, 1, 2, 3])
+    np.testing.assert_allclose(back["A"], [1.0, 0.5, np.nan, 1e-9], rtol=1e-9)
+
+
+def test_unknown_figure_is_refused(tmp_path):
+    from taichi_gran.scene import SceneError
+
+    with pytest.raises(SceneError, match="figure 'fig11'.*allowed are fig2"):
+        R.reproduce(["fig11"], out=tmp_path, figures=tmp_path)
+
+
+@pytest.fixture(scope="module")
+def quick_all(tmp_path_factory):
+    base = tmp_path_factory.mktemp("reproduce")
+    runs, figs = base / "runs", base / "figs"
+    pngs = R.reproduce(["all"], out=runs, figures=figs, quick=True, workers=2)
+    return runs, figs, pngs
+
+
+def test_quick_pipeline_writes_every_figure(quick_all):
+    runs, figs, pngs = quick_all
+    assert [p.parent.name for p in pngs] == list(R.FIGURES)
+    for p in pngs:
+        assert p.stat().st_size > 10_000  # a real plot, not an empty canvas
+        summary = json.loads((p.parent / "summary.json").read_text())
+        assert summary["figure"] == p.parent.name and summary["quick"] is True
+        assert list(p.parent.glob("*.csv"))
+    # the Fig. 10 table has one row per run of the phi series, both seeds
+    op = R.read_table(figs / "fig10" / "order_parameter.csv")
+    assert len(op["phi"]) == 5 + 3 and set(op["seed"]) == {1.0, 2.0}
+    # the Fig. 2 activity starts at A(0) = 1 by definition
+    act = R.read_table(figs / "fig2" / "activity.csv")
+    assert act["A"][0] == pytest.approx(1.0)
+    assert (figs / "fig6" / "snapshots").is_dir() and list((figs / "fig6" / "snapshots").glob("frame_*.png"))
+
+
+def test_rerun_skips_finished_runs_and_replot_needs_no_runs(quick_all):
+    runs, figs, _ = quick_all
+    files = sorted(runs.rglob("*.h5"))
+    before = {p: os.stat(p).st_mtime_ns for p in files}
+    R.reproduce(["fig3", "fig9"], out=runs, figures=figs, quick=True, workers=1)
+    assert {p: os.stat(p).st_mtime_ns for p in files} == before
+    png = figs / "fig5" / "fig5.png"
+    png.unlink()
+    R.reproduce(["fig5"], out=runs / "nothing-here", figures=figs, quick=True, replot=True)
+    assert png.exists()
