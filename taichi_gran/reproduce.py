@@ -49,7 +49,7 @@ class Runs:
 FIG_RUNS: dict[str, list[Runs]] = {
     "fig2": [Runs("viscous_phi082_mu0", "fig2")],
     "fig3": [Runs("viscous_phi082_mu1", "fig3")],
-    "fig4": [Runs("surface_fig4_phi0825", "fig4", {"drive.F0": [1.047198, 2.094395, 4.18879, 8.37758]})],
+    "fig4": [Runs("surface_fig4_phi0825", "fig4", {"drive.F0": [1.047198, 2.094395, 4.18879]})],
     "fig5": [Runs("scan_viscous_F0", "scan", {"drive.F0": [50, 100, 150, 200], "system.phi": [0.76, 0.775, 0.79]}),
              Runs("viscous_density_series", "fig5", {"system.phi": [0.74, 0.76, 0.79, 0.81]}),
              Runs("viscous_phi0775_mu1_stripes", "fig6")],
@@ -514,8 +514,13 @@ class Fig4(Figure):
             tables[f"velocity_{tag}_F0"] = {"t": tr["t"][::5], f"vx_{i}": tr[f"vx_{i}"][::5],
                                             f"vy_{i}": tr[f"vy_{i}"][::5]}
             scale = float(np.max(speed)) if speed.size else float("nan")
-            info[f"undriven_tracer_{tag}_F0"] = {"id": int(i), "max_speed": scale,
-                                                 "fraction_below_1pct_of_max": float(np.mean(speed < 0.01 * scale))}
+            # intermittency: how often the undriven disk is (nearly) at rest between kicks, and the flatness
+            # <v^4>/<v^2>^2 of its speed (bursts separated by quiet spells make it large)
+            info[f"undriven_tracer_{tag}_F0"] = {
+                "id": int(i), "max_speed": scale, "rms_speed": float(np.sqrt(np.mean(speed**2))),
+                "fraction_below_1pct_of_max": float(np.mean(speed < 0.01 * scale)),
+                "fraction_below_10pct_of_max": float(np.mean(speed < 0.1 * scale)),
+                "flatness": float(np.mean(speed**4) / np.mean(speed**2) ** 2)}
         return tables, info
 
     def draw(self, t, fig):
