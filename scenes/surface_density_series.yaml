@@ -3,7 +3,8 @@
 # point; the series is a sweep:
 #   taichi-gran sweep scenes/surface_density_series.yaml \
 #       --set system.phi=0.77,0.795,0.80,0.805,0.83 --out runs/reproduce/fig9
-#   (a second seed near phi*: --set system.phi=0.795,0.80,0.805 --set system.seed=2 --out runs/reproduce/fig9_seed2)
+#   (lower phi: --set system.phi=0.70,0.74 --out runs/reproduce/fig9_low; a second seed near phi*:
+#    --set system.phi=0.795,0.80,0.805 --set system.seed=2 --out runs/reproduce/fig9_seed2)
 #   or: taichi-gran reproduce fig9 (also fig8 and fig10)
 # F0 = 4 μ_s m_s g = 2.0944 (see surface_fig8_phi0795.yaml).
 name: surface_density_series

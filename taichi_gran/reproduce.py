@@ -57,7 +57,8 @@ FIG_RUNS: dict[str, list[Runs]] = {
              Runs("scan_stripes_F0", "stripe_scan", {"drive.F0": [200]})],
     "fig7": [Runs("viscous_phi0775_mu1_stripes", "fig6")],
     "fig8": [Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]})],
-    "fig9": [Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]}),
+    "fig9": [Runs("surface_density_series", "fig9_low", {"system.phi": [0.70, 0.74]}),
+             Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]}),
              Runs("surface_density_series", "fig9_seed2", {"system.phi": [0.795, 0.80, 0.805], "system.seed": [2]})],
     "claim7": [Runs("viscous_gaussian_stripes", "claim7"), Runs("surface_low_omega_stripes", "claim7")],
 }
@@ -398,6 +399,10 @@ class Figure:
     def __init__(self, runs: dict[str, list[Path]], quick: bool):
         self.runs, self.quick = runs, quick
 
+    def _series(self) -> list[Path]:
+        """The surface system's φ series (Figs. 9, 10): every folder of it, both seeds."""
+        return [p for folder in ("fig9_low", "fig9", "fig9_seed2") for p in self.runs.get(folder, [])]
+
     def collect(self) -> tuple[dict[str, dict], dict]:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -687,7 +692,7 @@ class Fig9(Figure):
 
     def collect(self):
         tables, info = {}, {}
-        for p in sorted(self.runs["fig9"] + self.runs["fig9_seed2"], key=lambda p: (_scene_of(p)["system"]["phi"],
+        for p in sorted(self._series(), key=lambda p: (_scene_of(p)["system"]["phi"],
                                                                                  _scene_of(p)["system"]["seed"])):
             d = _scene_of(p)
             act, a_info = activity_table(p)
@@ -711,27 +716,39 @@ class Fig10(Figure):
     panels = (1, 1)
 
     def collect(self):
-        cols = {"phi": [], "seed": [], "op": [], "tau": [], "tau_crossed": []}
-        for p in self.runs["fig9"] + self.runs["fig9_seed2"]:
+        cols = {"phi": [], "seed": [], "op": [], "tau": [], "tau_crossed": [], "tau_A": [], "tau_A_reached": [],
+                "A_final": []}
+        for p in self._series():
             d = _scene_of(p)
             _, m_info = msd_table(p, transient=None)
+            act, a_info = activity_table(p)
             cols["phi"].append(d["system"]["phi"])
             cols["seed"].append(d["system"]["seed"])
             cols["op"].append(m_info["op"])
             cols["tau"].append(m_info["tau"])
             cols["tau_crossed"].append(int(m_info["tau_status"] == "crossed"))
+            # the paper's Δ²(τ, 1) = 10⁻¹ read as A(τ) = 0.1 (Δ² itself is ~10⁻³ d² here): the first cycle at
+            # which the activity falls to a tenth, or the run's length as a lower bound
+            below = np.nonzero(act["A"][1:] <= 0.1)[0]
+            cols["tau_A"].append(float(act["n"][1 + below[0]]) if below.size else float(a_info["cycles"]))
+            cols["tau_A_reached"].append(int(below.size > 0))
+            cols["A_final"].append(a_info["A_late_mean"])
         order = np.lexsort((cols["seed"], cols["phi"]))
         cols = {k: np.asarray(v)[order] for k, v in cols.items()}
-        info = {f"phi={ph:g},seed={s}": {"op": float(o), "tau": float(tau), "tau_crossed": bool(c)}
-                for ph, s, o, tau, c in zip(cols["phi"], cols["seed"], cols["op"], cols["tau"], cols["tau_crossed"])}
+        info = {f"phi={ph:g},seed={s}": {"op": float(o), "tau": float(tau), "tau_crossed": bool(c), "tau_A": float(ta),
+                                         "tau_A_reached": bool(r), "A_late_mean": float(af)}
+                for ph, s, o, tau, c, ta, r, af in zip(cols["phi"], cols["seed"], cols["op"], cols["tau"],
+                                                      cols["tau_crossed"], cols["tau_A"], cols["tau_A_reached"],
+                                                      cols["A_final"])}
         return {"order_parameter": cols}, info
 
     def draw(self, t, fig):
         _, ax = fig
         c = t["order_parameter"]
         ax2 = ax[0, 0].twinx()
-        ok = c["tau_crossed"] > 0
-        ax[0, 0].semilogy(c["phi"][ok], c["tau"][ok], "bs", label="τ: Δ²(τ, 1) = 0.1")
+        ok = c["tau_A_reached"] > 0
+        ax[0, 0].semilogy(c["phi"][ok], c["tau_A"][ok], "bs", label="τ: A(τ) = 0.1")
+        ax[0, 0].semilogy(c["phi"][~ok], c["tau_A"][~ok], "b^", mfc="none", label="τ > run length")
         ax2.semilogy(c["phi"], np.maximum(c["op"], 1e-12), "ro", label="OP = Δ_s²(1)")
         ax[0, 0].set(xlabel="φ", ylabel="τ [cycles]", title="surface system (both seeds)")
         ax2.set_ylabel("OP  [d²]")
