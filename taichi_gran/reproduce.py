@@ -466,7 +466,7 @@ class Fig3(Figure):
         last = m.max()
         slopes = {f"{lo:g}-{hi:g}": fit_slope(m, y, lo, hi) for lo, hi in
                   ((1, 10), (10, 100), (100, 1000), (last / 10, last / 2))}
-        return ({"msd": msd, "activity": act, "tracer": tracer_table(path, 300 if not self.quick else 10, 1)},
+        return ({"msd": msd, "activity": act, "tracer": tracer_table(path, 300 if not self.quick else 10, 1, every=50)},
                 {"run": path.name, "msd": m_info, "slopes": slopes, "activity": a_info, "last_cycle": l_info})
 
     def draw(self, t, fig):
