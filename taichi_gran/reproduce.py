@@ -750,7 +750,10 @@ class Fig10(Figure):
         ax[0, 0].semilogy(c["phi"][ok], c["tau_A"][ok], "bs", label="τ: A(τ) = 0.1")
         ax[0, 0].semilogy(c["phi"][~ok], c["tau_A"][~ok], "b^", mfc="none", label="τ > run length")
         ax2.semilogy(c["phi"], np.maximum(c["op"], 1e-12), "ro", label="OP = Δ_s²(1)")
-        ax[0, 0].set(xlabel="φ", ylabel="τ [cycles]", title="surface system (both seeds)")
+        # separate ranges on the two axes, so τ's markers and OP's do not sit on top of each other
+        ax[0, 0].set(xlabel="φ", ylabel="τ [cycles]", title="surface system (both seeds)",
+                     ylim=(0.5 * max(np.nanmin(c["tau_A"]), 1), 3 * np.nanmax(c["tau_A"])))
+        ax2.set_ylim(1e-3 * max(np.nanmin(c["op"]), 1e-12), 10 * np.nanmax(c["op"]))
         ax2.set_ylabel("OP  [d²]")
         ax[0, 0].legend(loc="upper left", fontsize=7)
         ax2.legend(loc="upper right", fontsize=7)
