@@ -3,8 +3,9 @@
 # point; the series is a sweep:
 #   taichi-gran sweep scenes/surface_density_series.yaml \
 #       --set system.phi=0.77,0.795,0.80,0.805,0.83 --out runs/reproduce/fig9
-#   (lower phi: --set system.phi=0.70,0.74 --out runs/reproduce/fig9_low; a second seed near phi*:
-#    --set system.phi=0.795,0.80,0.805 --set system.seed=2 --out runs/reproduce/fig9_seed2)
+#   (lower phi: --set system.phi=0.70,0.74,0.755 --out runs/reproduce/fig9_low; a second seed at the paper's
+#    phi*: --set system.phi=0.795,0.80,0.805 --set system.seed=2 --out runs/reproduce/fig9_seed2, and at ours:
+#    --set system.phi=0.74,0.755,0.77 --set system.seed=2 --out runs/reproduce/fig9_phistar)
 #   or: taichi-gran reproduce fig9 (also fig8 and fig10)
 # F0 = 4 μ_s m_s g = 2.0944 (see surface_fig8_phi0795.yaml).
 name: surface_density_series

@@ -57,9 +57,10 @@ FIG_RUNS: dict[str, list[Runs]] = {
              Runs("scan_stripes_F0", "stripe_scan", {"drive.F0": [200]})],
     "fig7": [Runs("viscous_phi0775_mu1_stripes", "fig6")],
     "fig8": [Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]})],
-    "fig9": [Runs("surface_density_series", "fig9_low", {"system.phi": [0.70, 0.74]}),
+    "fig9": [Runs("surface_density_series", "fig9_low", {"system.phi": [0.70, 0.74, 0.755]}),
              Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]}),
-             Runs("surface_density_series", "fig9_seed2", {"system.phi": [0.795, 0.80, 0.805], "system.seed": [2]})],
+             Runs("surface_density_series", "fig9_seed2", {"system.phi": [0.795, 0.80, 0.805], "system.seed": [2]}),
+             Runs("surface_density_series", "fig9_phistar", {"system.phi": [0.74, 0.755, 0.77], "system.seed": [2]})],
     "claim7": [Runs("viscous_gaussian_stripes", "claim7"), Runs("surface_low_omega_stripes", "claim7")],
 }
 FIG_RUNS["fig10"] = FIG_RUNS["fig9"]
@@ -401,7 +402,7 @@ class Figure:
 
     def _series(self) -> list[Path]:
         """The surface system's φ series (Figs. 9, 10): every folder of it, both seeds."""
-        return [p for folder in ("fig9_low", "fig9", "fig9_seed2") for p in self.runs.get(folder, [])]
+        return [p for folder in ("fig9_low", "fig9", "fig9_seed2", "fig9_phistar") for p in self.runs.get(folder, [])]
 
     def collect(self) -> tuple[dict[str, dict], dict]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -702,11 +703,17 @@ class Fig9(Figure):
         return tables, info
 
     def draw(self, t, fig):
+        from matplotlib import colormaps
+
         _, ax = fig
-        for k in t:
+        phis = sorted({float(k.split("_")[2]) for k in t})
+        cmap = colormaps["viridis"]
+        for k in sorted(t, key=lambda k: (float(k.split("_")[2]), k.split("_")[4])):
             a = t[k]
             _, _, phi, _, seed = k.split("_")
-            ax[0, 0].loglog(a["n"][1:], a["A"][1:], ls="-" if seed == "1" else "--", label=f"φ = {phi}, seed {seed}")
+            colour = cmap(phis.index(float(phi)) / max(len(phis) - 1, 1))
+            ax[0, 0].loglog(a["n"][1:], a["A"][1:], ls="-" if seed == "1" else "--", color=colour,
+                            label=f"φ = {phi}, seed {seed}")
         ax[0, 0].set(xlabel="cycle n", ylabel="A(n)", title="surface system")
         ax[0, 0].legend(fontsize=6, ncol=2)
 

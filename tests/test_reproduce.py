@@ -55,7 +55,7 @@ def test_quick_pipeline_writes_every_figure(quick_all):
         assert list(p.parent.glob("*.csv"))
     # the Fig. 10 table has one row per run of the phi series, both seeds
     op = R.read_table(figs / "fig10" / "order_parameter.csv")
-    assert len(op["phi"]) == 2 + 5 + 3 and set(op["seed"]) == {1.0, 2.0}
+    assert len(op["phi"]) == 3 + 5 + 3 + 3 and set(op["seed"]) == {1.0, 2.0}
     # the Fig. 2 activity starts at A(0) = 1 by definition
     act = R.read_table(figs / "fig2" / "activity.csv")
     assert act["A"][0] == pytest.approx(1.0)
