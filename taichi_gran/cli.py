@@ -85,7 +85,7 @@ def _resume(args) -> int:
     if args.cycles is not None:
         steps = args.cycles * spc
     else:
-        steps = max(0, sim.scene["output"]["cycles"] * spc - sim.state.step)
+        steps = sim.steps_left()
     sim.run(steps=steps, out=args.run, append=True, progress=not args.quiet)
     print(f"taichi-gran: resumed {args.run} to step {sim.state.step} (cycle {sim.state.step / spc:g})",
           file=sys.stderr)

@@ -16,7 +16,9 @@ for tests and a first look; the verdicts need the full runs.
 """
 from __future__ import annotations
 
+import copy
 import csv
+import functools
 import json
 import logging
 import math
@@ -28,12 +30,15 @@ from typing import Any, Callable
 import numpy as np
 
 from .scene import Scene, SceneError
+from .storage import checked_read, open_run
+from .sweep import _jsonable as jsonable  # NaN/inf -> null, numpy -> Python: the sweep's summaries do the same
 
 log = logging.getLogger(__name__)
 
 QUICK_N = 80  # disks in --quick mode
 QUICK_CYCLES = 12  # driving periods in --quick mode
 CYCLE_FRAMES = 100  # frames per period of the finely sampled cycle (Figs. 2, 3)
+_POSITIONS = "particles/all/position/value"
 
 
 # ------------------------------------------------------------------------------------ what to run
@@ -111,9 +116,8 @@ def ensure_single(scene: Scene, path: Path, progress: bool = False) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     if state == "resumable":
         sim = Simulation.from_checkpoint(path)
-        left = scene["output"]["cycles"] * scene.steps_per_cycle - int(sim.state.step)
-        log.info("%s: continuing from step %d (%d steps left)", path, sim.state.step, left)
-        sim.run(steps=max(left, 0), out=path, append=True, progress=progress)
+        log.info("%s: continuing from step %d (%d steps left)", path, sim.state.step, sim.steps_left())
+        sim.run(steps=sim.steps_left(), out=path, append=True, progress=progress)
     else:
         log.info("%s: running %s", path, scene["name"])
         Simulation(scene).run(out=path, overwrite=path.exists(), progress=progress)
@@ -229,6 +233,12 @@ def fit_slope(x, y, lo: float, hi: float) -> float:
 
 # ------------------------------------------------------------------------------------ analysis
 def _scene_of(path: Path) -> dict:
+    """The resolved scene a run file stores (read once per version of the file)."""
+    return copy.deepcopy(_stored_scene(str(path), os.stat(path).st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=None)
+def _stored_scene(path: str, mtime_ns: int) -> dict:
     import yaml
 
     from .analysis import read_run
@@ -272,18 +282,15 @@ def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
     from .analysis import read_run
     from .stripes import StripeOrder
 
-    run = read_run(path, load_frames=False)
-    import h5py
-
+    run = read_run(path, load_frames=False)  # checks the frames against the writer's record
     nf = run.frames_shape[0]
     frames = np.unique(np.round(np.logspace(0, math.log10(max(nf - 1, 1)), n_times)).astype(int))
     frames = np.unique(np.concatenate([[0], frames[frames < nf], [nf - 1]]))
     driven = np.asarray(run.driven)[run.species].astype(bool)
     ratio, anis, sy, sx, qpk = [], [], [], [], []
-    with h5py.File(path, "r") as h:
-        dset = h["particles/all/position/value"]
+    with open_run(path) as h:
         for f in frames:
-            so = StripeOrder().compute(np.asarray(dset[int(f)]), run.box, driven)
+            so = StripeOrder().compute(checked_read(h, _POSITIONS, int(f), path), run.box, driven)
             ratio.append(so.ratio)
             anis.append(so.anisotropy)
             sy.append(so.s_y.max())
@@ -299,8 +306,6 @@ def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
 
 def structure_factor_tables(path: Path, frames: list[int], k_max: int = 20) -> tuple[dict, dict]:
     """S(0, q_y) of the driven species at ``frames`` and the 2D S(q) maps (low q)."""
-    import h5py
-
     from .analysis import StructureFactor, read_run
     from .stripes import StructureFactor2D
 
@@ -309,10 +314,9 @@ def structure_factor_tables(path: Path, frames: list[int], k_max: int = 20) -> t
     sf = StructureFactor(k_max)
     line = {"k": np.arange(1, k_max + 1), "q_y": 2 * np.pi * np.arange(1, k_max + 1) / run.box[1]}
     maps = {}
-    with h5py.File(path, "r") as h:
-        dset = h["particles/all/position/value"]
+    with open_run(path) as h:
         for f in frames:
-            p = np.asarray(dset[int(f)])
+            p = checked_read(h, _POSITIONS, int(f), path)
             cyc = int(round(run.step[f] * run.dt / run.period))
             line[f"S_cycle_{cyc}"] = sf.compute(p, run.box, driven).S
             m = StructureFactor2D(12).compute(p, run.box, driven).full_map
@@ -569,14 +573,12 @@ class Fig5(Figure):
         scan = {"F0": [], "phi": [], "A_100": [], "A_last50": [], "delta2_0": []}
         for p in self.runs["scan"]:
             d = _scene_of(p)
-            act, a_info = activity_table(p)
-            a_full = act["A"]
+            _, a_info = activity_table(p)
             scan["F0"].append(d["drive"]["F0"])
             scan["phi"].append(d["system"]["phi"])
             scan["A_100"].append(a_info["A_at"].get(100, float("nan")))
             scan["A_last50"].append(a_info["A_late_mean"])
             scan["delta2_0"].append(a_info["delta2_0"])
-            del a_full
         tables["scan"] = scan
         info["scan"] = {f"F0={f:g},phi={ph:g}": a for f, ph, a in zip(scan["F0"], scan["phi"], scan["A_last50"])}
         return tables, info
@@ -811,7 +813,7 @@ def make_figure(name: str, runs: dict[str, list[Path]], figures_dir: Path, quick
         for tname, cols in tables.items():
             write_table(fig.out_dir / f"{tname}.csv", cols)
         summary = dict(summary, figure=name, quick=bool(quick))
-        (fig.out_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1) + "\n")
+        (fig.out_dir / "summary.json").write_text(json.dumps(jsonable(summary), indent=1) + "\n")
     tables = {p.stem: read_table(p) for p in sorted(fig.out_dir.glob("*.csv"))}
     if not tables:
         raise SceneError(f"{fig.out_dir}: no CSV tables to plot (run without --replot first)")
@@ -822,18 +824,6 @@ def make_figure(name: str, runs: dict[str, list[Path]], figures_dir: Path, quick
     out = fig.out_dir / f"{name}.png"
     mfig[0].savefig(out, dpi=110)
     return out
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if hasattr(obj, "tolist"):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figures: str | os.PathLike = "renders",

@@ -577,6 +577,12 @@ class Simulation:
         if writer is not None and writer.checkpoint_step != st.step:
             checkpoints.write(st)  # the final (or interrupted) state, unless the last checkpoint is it
 
+    def steps_left(self, cycles: int | None = None) -> int:
+        """Steps from the current state to ``cycles`` driving periods in all (default: the scene's
+        ``output.cycles``); 0 when the run is already there (what ``resume`` without ``--cycles`` runs)."""
+        total = self.scene["output"]["cycles"] if cycles is None else int(cycles)
+        return max(0, total * self.scene.steps_per_cycle - int(self.state.step))
+
     @classmethod
     def from_checkpoint(cls, path: str | Path, engine: dict | None = None) -> "Simulation":
         """Continue a run file from its checkpoint: same scene, bit-identical state.

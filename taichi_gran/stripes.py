@@ -25,13 +25,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .analysis import _ro  # read-only views of results, as the other analysis classes return
+
 __all__ = ["StructureFactor2D", "StripeOrder"]
-
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.asarray(a)
-    a.setflags(write=False)
-    return a
 
 
 class StructureFactor2D:

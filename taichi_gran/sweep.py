@@ -296,8 +296,7 @@ def run_point(task: dict) -> dict:
         summary["cycles"] = cycles
         if task.get("resume"):  # an unfinished run of this point: continue it from its checkpoint
             sim = Simulation.from_checkpoint(task["path"])
-            left = cycles * scene.steps_per_cycle - int(sim.state.step)
-            sim.run(steps=max(left, 0), out=task["path"], append=True)
+            sim.run(steps=sim.steps_left(cycles), out=task["path"], append=True)
         else:
             sim = Simulation(scene)  # initialises Taichi in this worker on its first point
             sim.run(cycles=cycles, out=task["path"], overwrite=task["overwrite"])
