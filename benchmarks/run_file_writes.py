@@ -12,7 +12,8 @@ Usage: python benchmarks/run_file_writes.py [FRAMES] (default 30); the table in 
 """
 import os, sys, time, statistics, types
 import numpy as np
-from taichi_gran import Scene, Simulation, storage
+from taichi_gran import Scene, Simulation
+from taichi_gran.runfile import writer as storage  # (the module whose COMPRESSED the writer reads)
 from taichi_gran.shipped_scenes import resolve_scene_path
 
 F = int(sys.argv[1]) if len(sys.argv) > 1 else 30

@@ -42,15 +42,14 @@ from __future__ import annotations
 import logging
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
 
 import numpy as np
-import yaml
 
+from .errors import ExportError, RunFileError
 from .lammps_io import write_data
-from .storage import FRAME_FIELDS, RunFileError, frame_fields, open_run, recorded_frames
+from .runfile import FRAME_FIELDS, Frame, RunFile
 
 __all__ = ["FORMATS", "ExportError", "Frame", "RunFrames", "wrap", "export_run"]
 
@@ -65,31 +64,6 @@ FORMAT_FIELDS = {"gsd": ("velocity", "angular_velocity"), "lammps-data": ("veloc
                  "lammps-dump": ("velocity", "angular_velocity"), "xyz": ()}
 
 log = logging.getLogger(__name__)
-
-
-class ExportError(ValueError):
-    """A run file, frame selection or format that cannot be exported."""
-
-
-@dataclass
-class Frame:
-    """One run frame, in id order.
-
-    Attributes:
-        index: frame number in the run file (0 = the initial state).
-        step: integration step.
-        time: simulated time (step × Δt).
-        position: (N, 2) unwrapped positions.
-        velocity: (N, 2) velocities, or None if the run does not store them.
-        angular_velocity: (N,) ω_z, or None if the run does not store them.
-    """
-
-    index: int
-    step: int
-    time: float
-    position: np.ndarray
-    velocity: np.ndarray | None
-    angular_velocity: np.ndarray | None
 
 
 def wrap(unwrapped: np.ndarray, box: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
@@ -116,90 +90,34 @@ def wrap(unwrapped: np.ndarray, box: Sequence[float]) -> tuple[np.ndarray, np.nd
     return np.clip(wrapped, 0.0, np.nextafter(lengths, 0.0)), image
 
 
-class RunFrames:
-    """The per-particle constants of a run file and access to its frames (read-only).
+class RunFrames(RunFile):
+    """A run file opened for export: a :class:`~taichi_gran.runfile.RunFile` (``n``, ``n_frames``,
+    ``box``, ``species``, ``species_names``, ``radius``, ``dt``, ``fields``, :meth:`frame`, ...) with
+    the masses the formats carry (read-only).
 
     Attributes:
-        path: the run file.
-        n: number of particles.
-        n_frames: number of complete frames.
-        box: (2,) box side lengths (L_x, L_y).
-        species: (N,) species index of each particle.
-        species_names: name of each species index.
-        radius: (N,) disk radii.
         density: (N,) densities (from the run's resolved scene).
         mass: (N,) masses (4π/3) ρ R³.
-        dt: the time step.
+
+    Raises:
+        RunFileError: not a run file (see RunFile), or its stored scene does not name every species.
     """
 
     def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
+        super().__init__(path)
         try:
-            self._h5 = open_run(self.path)
-        except RunFileError as e:
-            raise ExportError(str(e)) from None
-        try:
-            self._read_constants()
+            self._read_masses()
         except BaseException:
-            self._h5.close()
+            self.close()
             raise
 
-    def _read_constants(self) -> None:
-        part = self._h5["particles/all"]
-        params = self._h5["parameters/taichi_gran"]
-        pos = part["position"]
-        self.n_frames = int(min(pos["value"].shape[0], pos["step"].shape[0]))
-        try:  # only the frames the writer recorded as complete
-            self.n_frames = min(self.n_frames, recorded_frames(self._h5, self.path))
-        except RunFileError as e:
-            raise ExportError(str(e)) from None
-        self.n = int(pos["value"].shape[1])
-        self.box = np.asarray(part["box/edges"][...], dtype=np.float64)
-        self.species = np.asarray(part["species"][...], dtype=np.int64)
-        self.radius = np.asarray(part["radius"][...], dtype=np.float64)
-        self.species_names = [s.decode() if isinstance(s, bytes) else str(s)
-                              for s in params.attrs["species_names"]]
-        self.dt = float(params.attrs["dt"])
-        scene = yaml.safe_load(params.attrs["scene_yaml"])
-        density_of = np.array([float(sp.get("density", 1.0)) for sp in scene["species"]])
+    def _read_masses(self) -> None:
+        density_of = np.array([float(sp.get("density", 1.0)) for sp in self.scene_data()["species"]])
         if density_of.size < len(self.species_names):
-            raise ExportError(f"{self.path}: the stored scene names {density_of.size} species, "
-                              f"the particles {len(self.species_names)}")
+            raise RunFileError(f"{self.path}: the stored scene names {density_of.size} species, "
+                               f"the particles {len(self.species_names)}")
         self.density = density_of[self.species]
         self.mass = 4.0 * math.pi / 3.0 * self.radius ** 3 * self.density
-        #: the per-particle fields the run's frames store (output.fields)
-        self.fields = frame_fields(self._h5)
-        self._fields = {name: part[name] for name in ("velocity", "angular_velocity")
-                        if name in self.fields and name in part and "value" in part[name]}
-
-    def close(self) -> None:
-        """Close the file."""
-        self._h5.close()
-
-    def __enter__(self) -> "RunFrames":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def _field(self, name: str, index: int, step: int) -> np.ndarray | None:
-        """Frame ``index`` of a per-frame field, or None if the run does not store it at that step."""
-        group = self._fields.get(name)
-        if group is None or group["value"].shape[0] <= index or group["step"].shape[0] <= index:
-            return None
-        if int(group["step"][index]) != step:
-            return None
-        return np.asarray(group["value"][index], dtype=np.float64)
-
-    def frame(self, index: int) -> Frame:
-        """Frame ``index`` (0..n_frames-1)."""
-        pos = self._h5["particles/all/position"]
-        step = int(pos["step"][index])
-        return Frame(index=index, step=step, time=float(pos["time"][index]) if pos["time"].shape[0] > index
-                     else step * self.dt,
-                     position=np.asarray(pos["value"][index], dtype=np.float64),
-                     velocity=self._field("velocity", index, step),
-                     angular_velocity=self._field("angular_velocity", index, step))
 
     def frames(self, indices: Sequence[int]) -> Iterator[Frame]:
         """The frames ``indices``, in that order, one at a time."""
@@ -256,7 +174,7 @@ def _write_lammps_data(run: RunFrames, frames: Sequence[int], out: Path) -> None
                image=image, v=fr.velocity if has_velocity else None,
                omega=fr.angular_velocity if has_velocity else None, n_types=len(run.species_names),
                z_bounds=LAMMPS_Z_BOUNDS,
-               title=f"{run.path.name} frame {fr.index}, step {fr.step}, time {fr.time!r} "
+               title=f"{run.name} frame {fr.index}, step {fr.step}, time {fr.time!r} "
                      f"(taichi_gran export; types {types_text})")
 
 
@@ -338,7 +256,7 @@ def export_run(path: str | os.PathLike, fmt: str, out: str | os.PathLike, frames
         frames = "-1" if fmt in SINGLE_FRAME_FORMATS else "all"
     with RunFrames(path) as run:
         try:
-            indices = parse_frames(frames, run.n_frames, run.path.name)
+            indices = parse_frames(frames, run.n_frames, run.name)
         except RenderError as e:
             raise ExportError(f"--frames {frames!r}: {e}") from None
         if fmt in SINGLE_FRAME_FORMATS and len(indices) != 1:

@@ -8,7 +8,7 @@ import numpy as np
 
 from .scene import Scene, SceneError, check_memory, radius_range
 from .state import State
-from .storage import frame_fields, missing_field, open_run, recorded_frames
+from .runfile import RunFile, missing_field
 
 
 def initial_state(scene: Scene) -> State:
@@ -57,24 +57,22 @@ def initial_state(scene: Scene) -> State:
         image, radius, density = d.image, d.radius, d.density
         v, w = d.v, d.omega
     else:
-        with open_run(ini["path"]) as h:
-            part = h["particles/all"]
-            nf = recorded_frames(h, ini["path"])  # the frames its writer recorded (all, for an older file)
+        with RunFile(ini["path"]) as run:
+            nf = run.n_frames  # the frames its writer recorded (all, for an older file)
             fr = ini["frame"]
             if not -nf <= fr < nf:
                 raise SceneError(f"initial.frame = {fr}: {ini['path']} has {nf} frames (0..{nf - 1}, or -1)")
-            fr %= nf
-            xu = part["position/value"][fr]
             if ini["velocity"] == "keep":  # a positions-only run (output.fields) has none to keep
                 for field in ("velocity", "angular_velocity"):
-                    if field not in frame_fields(h):
-                        raise SceneError(missing_field(ini["path"], h, field, "initial.velocity = 'keep'")
+                    if field not in run.fields:
+                        raise SceneError(missing_field(ini["path"], run.h5, field, "initial.velocity = 'keep'")
                                          + "; or use initial.velocity: zero")
-                v, w = part["velocity/value"][fr], part["angular_velocity/value"][fr]
-            else:  # replaced by zeros below
-                v, w = None, None
-            radius, spec = part["radius"][...], part["species"][...]
-            box = tuple(float(b) for b in part["box/edges"][...])
+                frame = run.frame(fr)
+                xu, v, w = frame.position, frame.velocity, frame.angular_velocity
+            else:  # v, w: zeros below
+                xu, v, w = np.asarray(run.positions[fr % nf], dtype=np.float64), None, None
+            radius, spec = run.radius, run.species
+            box = tuple(float(b) for b in run.box)
         if spec.max() >= len(species):
             raise SceneError(f"initial.path = {ini['path']}: species {spec.max()} has no entry in the scene")
         density = np.array([species[k]["density"] for k in spec], dtype=np.float64)

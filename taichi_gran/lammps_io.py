@@ -17,7 +17,8 @@ LAMMPS conventions kept here:
 Floats are written with ``repr`` (shortest round-trip form), so
 ``read_data(write_data(...))`` gives back exactly the same numbers.
 
-This module is pure NumPy and does not import Taichi.
+This module is NumPy (its packing fraction is :func:`taichi_gran.packing.packing_fraction`) and
+does not import Taichi.
 """
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from .packing import packing_fraction
 
 __all__ = ["LammpsData", "LammpsDataError", "read_data", "write_data"]
 
@@ -120,9 +123,8 @@ class LammpsData:
 
     @property
     def packing_fraction(self) -> float:
-        """2D area fraction ``sum(pi R^2) / (Lx Ly)``."""
-        lx, ly = self.box_length
-        return float(np.sum(np.pi * self.radius**2) / (lx * ly))
+        """2D area fraction ``sum(pi R^2) / (Lx Ly)`` (:func:`taichi_gran.packing.packing_fraction`)."""
+        return packing_fraction(self.radius, self.box_length)
 
 
 # ----------------------------------------------------------------------------- reading

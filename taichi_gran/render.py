@@ -27,17 +27,15 @@ import logging
 import os
 import re
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Callable, Iterable, Sequence, Union
+from typing import Callable, Iterable, Sequence, Union
 
 import numpy as np
 import taichi as ti
 from numpy.typing import ArrayLike
 
 from taichi_gran import _taichi
-from taichi_gran.storage import RunFileError, frame_fields, missing_field, recorded_frames, tracer_datasets
-
-if TYPE_CHECKING:
-    import h5py
+from taichi_gran.errors import RenderError, RunFileError
+from taichi_gran.runfile import CheckedDataset, RunFile, tracer_datasets
 
 log = logging.getLogger(__name__)
 
@@ -68,10 +66,6 @@ _EXTRA_COLORS = ("#56B4E9", "#009E73", "#F0E442", "#0072B2", "#D55E00", "#CC79A7
 _COLOR_MODES = ("species", "displacement", "speed")
 _IMAGE_FORMATS = ("png", "jpg", "jpeg")
 _VIDEO_FORMATS = ("mp4", "gif")
-
-
-class RenderError(ValueError):
-    """A run file, frame selection or rendering option that cannot be rendered."""
 
 
 class MissingDependencyError(RenderError, ImportError):
@@ -539,93 +533,15 @@ def parse_frames(spec: FrameSpec, n_frames: int, name: str = "run") -> list[int]
     raise RenderError(f"bad frame spec {spec!r}: {_FRAME_SPEC_HELP}")
 
 
-class _DamageNamed:
-    """An h5py dataset whose failed reads (a Fletcher-32 checksum, a damaged chunk) raise a
-    RenderError naming the file and the dataset, not h5py's bare OSError."""
-
-    def __init__(self, dataset, path):
-        self._ds, self._path = dataset, path
-
-    def __getattr__(self, name):  # shape, ndim, dtype, ... of the dataset
-        return getattr(self._ds, name)
-
-    def __getitem__(self, selection):
-        try:
-            return self._ds[selection]
-        except OSError as e:
-            why = "checksum mismatch (the data are damaged)" if "filter" in str(e) else str(e).splitlines()[0]
-            raise RenderError(f"{self._path}: cannot read {self._ds.name}: {why}") from None
-
-
-class _Run:
-    """Read-only view of the datasets a rendering needs (see docs/file-layout.md)."""
-
-    _REQUIRED = (
-        "particles/all/box/edges",
-        "particles/all/position/value",
-        "particles/all/position/step",
-        "particles/all/radius",
-    )
-
-    def __init__(self, path: str | os.PathLike) -> None:
-        import h5py
-
-        self.path = os.fspath(path)
-        self.name = os.path.basename(self.path)
-        if not os.path.exists(self.path):
-            raise RenderError(f"{self.path}: no such file")
-        try:
-            self.f = h5py.File(self.path, "r")
-        except OSError as e:
-            raise RenderError(f"{self.path} is not a taichi_gran run: not a readable HDF5 file ({e})") from None
-        try:
-            for key in self._REQUIRED:
-                if key not in self.f:
-                    raise RenderError(
-                        f"{self.path} is not a taichi_gran run: missing /{key} (see docs/file-layout.md)"
-                    )
-            self.pos = _DamageNamed(self.f["particles/all/position/value"], self.path)
-            self.box = np.asarray(self.f["particles/all/box/edges"][()], dtype=float).reshape(-1)
-            self.radius = np.asarray(self.f["particles/all/radius"][()], dtype=float)
-            self.steps = np.asarray(self.f["particles/all/position/step"][()], dtype=np.int64)
-            n = self.radius.shape[0]
-            if self.pos.ndim != 3 or self.pos.shape[1:] != (n, 2) or self.box.shape != (2,):
-                raise RenderError(
-                    f"{self.path} is not a taichi_gran run: position/value has shape {self.pos.shape}, "
-                    f"radius {self.radius.shape}, box/edges {self.box.shape}; expected (F, N, 2), (N,), (2,)"
-                )
-            # A run still being written may have one dataset a frame ahead of the other.
-            self.n_frames = int(min(self.pos.shape[0], self.steps.shape[0]))
-            try:  # a file that records its frames must hold them (older files are used unverified)
-                self.n_frames = min(self.n_frames, recorded_frames(self.f, self.path))
-            except RunFileError as e:
-                raise RenderError(str(e)) from None
-            self.n = n
-        except BaseException:
-            self.f.close()
-            raise
-
-    def dataset(self, key: str, what: str) -> "h5py.Dataset":
-        if key not in self.f:
-            raise RenderError(f"{self.path} has no /{key}, needed for {what}")
-        return self.f[key]
-
-    def close(self) -> None:
-        self.f.close()
-
-
-def _species_colors(run: _Run, palette: Sequence[ColorLike] | None) -> tuple[np.ndarray, list]:
-    species = np.asarray(run.dataset("particles/all/species", "color='species'")[()], dtype=np.int64)
-    if species.shape != (run.n,):
-        raise RenderError(f"{run.path}: /particles/all/species has shape {species.shape}, expected ({run.n},)")
+def _species_colors(run: RunFile, palette: Sequence[ColorLike] | None) -> tuple[np.ndarray, list]:
+    species = run.species
     n_species = int(species.max()) + 1 if species.size else 0
     if palette is not None:
         pal = list(palette)
         if len(pal) < n_species:
             raise RenderError(f"palette has {len(pal)} colours but {run.name} has {n_species} species (one each)")
         return species, pal
-    params = run.f.get("parameters/taichi_gran")
-    driven = None if params is None else params.attrs.get("driven")
+    driven = run.parameter("driven", None)
     if driven is not None and len(np.atleast_1d(driven)) >= n_species:
         # Paper colours: every driven species black, every passive species orange.
         d = np.atleast_1d(np.asarray(driven)).astype(bool)
@@ -688,7 +604,9 @@ def render_run(
         Paths written: the images in frame order, then the video if one was requested.
 
     Raises:
-        RenderError: not a run file, bad frame spec or index, bad option.
+        RunFileError: not a run file, a damaged one, or one without the velocities ``color='speed'``
+            needs (a RenderError too, see :mod:`taichi_gran.errors`).
+        RenderError: bad frame spec or index, bad option.
         MissingDependencyError: ``video='mp4'`` without imageio-ffmpeg installed.
     """
     if color not in _COLOR_MODES:
@@ -711,18 +629,16 @@ def render_run(
     import imageio.v2 as iio2
     import imageio.v3 as iio
 
-    run = _Run(path)
+    run = RunFile(path)
     try:
         idx = parse_frames(frames, run.n_frames, run.name)
         if color == "displacement":
             ref = _check_index(int(ref_frame), run.n_frames, run.name, what="ref_frame")
-            r_ref = np.asarray(run.pos[ref], dtype=float)
+            r_ref = np.asarray(run.positions[ref], dtype=float)
         if color == "speed":
-            if "velocity" not in frame_fields(run.f):
-                raise RenderError(missing_field(run.path, run.f, "velocity", "color='speed'"))
-            vel = run.dataset("particles/all/velocity/value", "color='speed'")
+            vel = run.values("velocity", "color='speed'")
             if vel.shape[0] < max(idx) + 1 or vel.shape[1:] != (run.n, 2):
-                raise RenderError(
+                raise RunFileError(
                     f"{run.path}: /particles/all/velocity/value has shape {vel.shape}; "
                     f"need ({max(idx) + 1}+, {run.n}, 2) for the selected frames"
                 )
@@ -733,7 +649,7 @@ def render_run(
 
         def scalars(f):
             if color == "displacement":
-                return np.linalg.norm(np.asarray(run.pos[f], dtype=float) - r_ref, axis=1)
+                return np.linalg.norm(np.asarray(run.positions[f], dtype=float) - r_ref, axis=1)
             return np.linalg.norm(np.asarray(vel[f], dtype=float), axis=1)
 
         scale = vmax
@@ -746,7 +662,7 @@ def render_run(
         tracer_src = _tracer_source(run, tracers, idx[0]) if tracers is not None else None
 
         os.makedirs(out_dir, exist_ok=True)
-        width = max(6, len(str(int(run.steps[: run.n_frames].max()))))
+        width = max(6, len(str(int(run.step.max()))))
         written: list[str] = []
         writer = None
         video_path = None
@@ -762,7 +678,7 @@ def render_run(
                 writer = iio.imopen(video_path, "w", plugin="pillow", extension=".gif")
         try:
             for f in idx:
-                pos = np.asarray(run.pos[f], dtype=float)
+                pos = np.asarray(run.positions[f], dtype=float)
                 if color == "species":
                     colors = cidx
                 else:
@@ -773,7 +689,7 @@ def render_run(
                     tracer_paths=paths, tracer_color=tracer_color,
                 )
                 if fmt is not None:
-                    out = os.path.join(out_dir, f"frame_{int(run.steps[f]):0{width}d}.{fmt}")
+                    out = os.path.join(out_dir, f"frame_{int(run.step[f]):0{width}d}.{fmt}")
                     iio.imwrite(out, img)
                     written.append(out)
                     if progress:
@@ -792,7 +708,7 @@ def render_run(
         run.close()
 
 
-def _tracer_source(run: _Run, tracers: Iterable[int],
+def _tracer_source(run: RunFile, tracers: Iterable[int],
                    first_frame: int) -> Callable[[int], list[np.ndarray]] | None:
     ids = np.asarray(list(tracers), dtype=np.int64).reshape(-1)
     if ids.size == 0:
@@ -800,31 +716,31 @@ def _tracer_source(run: _Run, tracers: Iterable[int],
     bad = ids[(ids < 0) | (ids >= run.n)]
     if bad.size:
         raise RenderError(f"tracer id {int(bad[0])} out of range: {run.name} has {run.n} particles (0..{run.n - 1})")
-    frame_steps = run.steps[: run.n_frames]
-    samples = tracer_datasets(run.f)  # /particles/tracers, or /observables/tracers in older files
+    frame_steps = run.step
+    samples = tracer_datasets(run.h5)  # /particles/tracers, or /observables/tracers in older files
     if samples is not None:
-        tid = np.asarray(samples.id[()], dtype=np.int64)
+        tid = np.asarray(CheckedDataset(samples.id, run.path)[()], dtype=np.int64)
         where = {int(t): k for k, t in enumerate(tid)}
         if all(int(i) in where for i in ids):
             cols = [where[int(i)] for i in ids]
             ns = samples.samples  # only the samples the writer recorded
-            tsteps = np.asarray(samples.step[:ns], dtype=np.int64)
+            tsteps = np.asarray(CheckedDataset(samples.step, run.path)[:ns], dtype=np.int64)
             s0 = frame_steps[first_frame]
             first = int(np.searchsorted(tsteps, s0, side="left"))  # steps increase
-            tpos = np.asarray(samples.position[first:ns], dtype=float)[:, cols, :]
+            tpos = np.asarray(CheckedDataset(samples.position, run.path)[first:ns], dtype=float)[:, cols, :]
             tsteps = tsteps[first:]
 
             def from_observable(f):
                 m = tsteps <= frame_steps[f]
                 # End each path exactly at the frame's own position (the drawn disk).
-                now = np.asarray(run.pos[f], dtype=float)[ids]
+                now = np.asarray(run.positions[f], dtype=float)[ids]
                 return [np.vstack([tpos[m, k], now[k]]) for k in range(len(ids))]
 
             return from_observable
 
     # Fall back to the stored frames (h5py wants increasing, unique indices).
     uniq, inv = np.unique(ids, return_inverse=True)
-    fpos = np.asarray(run.pos[: run.n_frames, uniq, :], dtype=float)[:, inv, :]
+    fpos = np.asarray(run.positions[: run.n_frames, uniq, :], dtype=float)[:, inv, :]
 
     def from_frames(f):
         lo, hi = (first_frame, f) if f >= first_frame else (f, first_frame)

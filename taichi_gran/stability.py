@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from .scene import Scene, radius_range
+from .scene import Scene, SceneError, radius_range
 from .state import sphere_mass
 
 
@@ -62,3 +62,28 @@ def plate_rests(scene: Scene) -> list[str]:
             out.append(f"plate.gamma_n = {pl['gamma_n']:g}: the plate's normal contact must be overdamped for "
                        f"species {sp['name']} (gamma_n >= 2 sqrt(kn/m) = {crit:.4g}) so that it rests under m g")
     return out
+
+
+def checked_dt_limit(scene: Scene) -> float:
+    """float: the stability limit of Δt for ``scene``, after checking that its Δt respects it.
+
+    Raises:
+        SceneError: a plate that cannot hold its particles at rest, a limit that is not a usable
+            number, or Δt above ``dt_safety`` × the limit (unless ``integration.allow_unstable_dt``).
+    """
+    integ = scene["integration"]
+    lim = stability_limits(scene)
+    problems = plate_rests(scene)
+    if problems:
+        raise SceneError(problems[0])
+    broken = [k for k, v in lim.items() if not (math.isfinite(v) and v > 0)]
+    if broken:  # an overflow in the limit must not read as "any dt is stable"
+        raise SceneError(f"the stability limit of {broken[0]} is {lim[broken[0]]!r}, not a usable number: "
+                         f"contact.kn, contact.gamma_n, the species' drag, radius and density are too far "
+                         f"apart in size")
+    term, limit = min(lim.items(), key=lambda kv: kv[1])
+    if integ["dt"] > integ["dt_safety"] * limit and not integ["allow_unstable_dt"]:
+        raise SceneError(
+            f"integration.dt = {integ['dt']:g}: above dt_safety ({integ['dt_safety']:g}) x the stability "
+            f"limit {limit:.4g} set by {term}; lower dt, or set integration.allow_unstable_dt: true")
+    return limit

@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from .neighbours import capacity_bound
 
 if TYPE_CHECKING:
     import h5py
@@ -29,6 +28,25 @@ INERTIA = 0.4
 
 DYNAMIC = ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_hist", "plate_hist")
 STATIC = ("tag", "species", "radius", "mass")
+
+
+def capacity_bound(radii, skin):
+    """int: the initial capacity K of the per-particle list (the table grows if it is exceeded).
+
+    A particle of radius R sees partners (radius ≥ R_min) with centres within
+    R + R' + skin. Disks that barely overlap fill that annulus at most at the hexagonal
+    density, so the full list cannot exceed the annulus area over the area per smallest
+    disk at φ = 0.9069. The half list (partners j > i, particles spatially sorted) holds
+    about half of them: K = half that bound plus a margin of 2 (10 for the paper's disks
+    and skin 0.3, where the largest half list seen was 6). A smaller table is denser in
+    memory: K = 10 instead of the full bound 18 measured +4 % at N = 2,500 and +11 % at
+    N = 40,000. The full list of the parallel structure grows to its size at the first build.
+    """
+    rmin, rmax = float(np.min(radii)), float(np.max(radii))
+    outer = rmax + rmax + skin + rmin  # farthest partner edge from the centre
+    area = math.pi * (outer ** 2 - rmax ** 2)
+    per_disk = math.pi * rmin ** 2 / 0.9069
+    return int(math.ceil(math.ceil(area / per_disk) / 2)) + 2
 
 
 def spatial_order(x: ArrayLike, box: Sequence[float], cutoff: float) -> np.ndarray:

@@ -25,7 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .analysis import _ro  # read-only views of results, as the other analysis classes return
+from .analysis._compute import read_only  # read-only views of results, as the analysis classes return
 
 __all__ = ["StructureFactor2D", "StripeOrder"]
 
@@ -68,8 +68,8 @@ class StructureFactor2D:
         ex = np.exp(1j * np.outer(2 * np.pi * kx / L[0], r[:, 0]))  # (2K+1, N)
         ey = np.exp(1j * np.outer(r[:, 1], 2 * np.pi * ky / L[1]))  # (N, K+1)
         rho = ex @ ey  # rho[kx, ky] = Σ_j exp(i q·r_j)
-        self._S = _ro((rho.real**2 + rho.imag**2) / len(pos))
-        self._qx, self._qy = _ro(2 * np.pi * kx / L[0]), _ro(2 * np.pi * ky / L[1])
+        self._S = read_only((rho.real**2 + rho.imag**2) / len(pos))
+        self._qx, self._qy = read_only(2 * np.pi * kx / L[0]), read_only(2 * np.pi * ky / L[1])
         self._n = len(pos)
         return self
 
@@ -140,7 +140,7 @@ class StripeOrder:
         w = S[keep]
         self._anis = float(np.sum(w * (qy[keep] ** 2 - qx[keep] ** 2) / q2[keep]) / np.sum(w))
         self._ratio = float(s_y.max() / s_x.max()) if s_x.max() > 0 else float("inf")
-        self._sy, self._sx = _ro(s_y.copy()), _ro(s_x.copy())
+        self._sy, self._sx = read_only(s_y.copy()), read_only(s_x.copy())
         self._peak_y = float(sf.qy[1 + int(np.argmax(s_y))])
         return self
 

@@ -338,18 +338,14 @@ def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, st
     rerun); 'different' is a complete run of another scene or length: not skipped and not
     silently replaced (only ``overwrite`` replaces it).
     """
-    import h5py
-
-    from .storage import recorded_frames
+    from .runfile import RunFile
 
     if not path.exists():
         return "missing", None
     try:
-        with h5py.File(path, "r") as h:
-            status = str(h.attrs.get("status", ""))
-            stored = yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"])
-            nframes = recorded_frames(h, path)  # damaged frames: rerun it
-            has_checkpoint = "checkpoint" in h or "checkpoint_slots" in h
+        with RunFile(path) as run:  # refuses damaged frames: rerun it
+            status, stored, nframes = run.status, run.scene_data(), run.n_frames
+            has_checkpoint = "checkpoint" in run.h5 or "checkpoint_slots" in run.h5
     except Exception:
         return "incomplete", None  # unreadable (a writer killed mid-flush): rerun it
     want = cycles * scene_data["output"]["frames_per_cycle"] + 1

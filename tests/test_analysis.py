@@ -1,8 +1,8 @@
 """Known-answer tests of taichi_gran.analysis and taichi_gran.plots on synthetic run files.
 
-The run files are written here with h5py in the layout of docs/file-layout.md (unwrapped
-positions, id order, one frame per period, frame 0 = step 0), so these tests do not need
-the engine.
+The run files are written by the engine's own writer (the ``run_file_factory`` fixture of
+conftest.py, on ``taichi_gran.storage.RunWriter``) with prescribed unwrapped positions (id order,
+one frame per period, frame 0 = step 0), so these tests know the answers and do not run the engine.
 """
 import math
 
@@ -31,53 +31,7 @@ from taichi_gran.analysis import (
 # synthetic run files
 # --------------------------------------------------------------------------------------------
 
-DT, PERIOD = 0.01, 1.0  # 100 steps per driving period
-
-
-def make_run(path, frames, species=None, radius=None, box=(20.0, 20.0), tracers=None,
-             frames_per_cycle=1, f0=50.0, status="complete"):
-    """Write a run file in the engine's layout; frames (F, N, 2) are unwrapped positions."""
-    frames = np.asarray(frames, dtype=float)
-    nf, n, _ = frames.shape
-    species = np.zeros(n, np.int32) if species is None else np.asarray(species, np.int32)
-    radius = np.full(n, 0.5) if radius is None else np.asarray(radius, float)
-    spf = int(round(PERIOD / DT)) // frames_per_cycle
-    step = np.arange(nf, dtype=np.int64) * spf
-    with h5py.File(path, "w") as f:
-        f.attrs["status"] = status
-        h = f.create_group("h5md")
-        h.attrs["version"] = np.array([1, 1])
-        h.create_group("creator").attrs.update({"name": "test", "version": "0"})
-        h.create_group("author").attrs["name"] = "test"
-        part = f.create_group("particles/all")
-        b = part.create_group("box")
-        b.attrs["dimension"] = 2
-        b.attrs["boundary"] = np.array([b"periodic", b"periodic"])
-        b.create_dataset("edges", data=np.asarray(box, float))
-        for name, val in (("position", frames), ("velocity", np.zeros_like(frames)),
-                          ("angular_velocity", np.zeros((nf, n)))):
-            g = part.create_group(name)
-            g.create_dataset("step", data=step)
-            g.create_dataset("time", data=step * DT)
-            g.create_dataset("value", data=val)
-        part["position"].attrs["unwrapped"] = 1
-        part.create_dataset("species", data=species)
-        part.create_dataset("radius", data=radius)
-        p = f.create_group("parameters/taichi_gran")
-        p.attrs["scene_yaml"] = f"drive:\n  F0: {f0}\n  omega: 6.283185307179586\n"
-        p.attrs["package_version"] = "0.1.0"
-        p.attrs["taichi_version"] = "1.7.4"
-        p.attrs["species_names"] = ["small", "big"]
-        p.attrs["driven"] = np.array([1, 0])
-        p.attrs["dt"] = DT
-        p.attrs["period"] = PERIOD
-        p.attrs["steps_per_frame"] = spf
-        if tracers is not None:
-            t = f.create_group("observables/tracers")
-            for k, v in tracers.items():
-                t.create_dataset(k, data=v)
-        f.create_group("checkpoint").create_dataset("state", data=np.arange(10.0))
-    return str(path)
+DT, PERIOD = 0.01, 1.0  # 100 steps per driving period (run_file_factory's defaults)
 
 
 def random_walk(rng, nf, n, sigma, x0=None):
@@ -86,8 +40,10 @@ def random_walk(rng, nf, n, sigma, x0=None):
     return np.concatenate([start, start + np.cumsum(steps, axis=0)], axis=0)
 
 
-def make_tracers(rng, ids, cycles=12, samples=40, drift=0.01):
-    """Loops x = x0 + a sin(2πt), y = y0 + b(1 − cos 2πt) plus a slow drift, with velocities."""
+def make_tracers(rng, ids, cycles=12, samples=50, drift=0.01):
+    """Loops x = x0 + a sin(2πt), y = y0 + b(1 − cos 2πt) plus a slow drift, with velocities.
+
+    Sampled at whole steps (50 a period: every 2nd step), as the writer stores time = step·Δt."""
     t = np.arange(cycles * samples + 1) / samples * PERIOD
     k = len(ids)
     x0, y0 = rng.uniform(0, 20, k), rng.uniform(0, 20, k)
@@ -96,7 +52,7 @@ def make_tracers(rng, ids, cycles=12, samples=40, drift=0.01):
     y = y0 + 0.2 * (1 - np.cos(w * t))[:, None]
     vx = 0.05 * w * np.cos(w * t)[:, None] + drift + 0 * x0
     vy = 0.2 * w * np.sin(w * t)[:, None] + 0 * y0
-    return {"id": np.asarray(ids, np.int64), "step": np.round(t / DT).astype(np.int64), "time": t,
+    return {"id": np.asarray(ids, np.int64), "step": np.round(t / DT).astype(np.int64),
             "position": np.stack([x, y], axis=-1), "velocity": np.stack([vx, vy], axis=-1)}
 
 
@@ -184,11 +140,11 @@ def test_fft_equals_naive_oracle(rng):
                 assert np.max(np.abs(fft.species_msd[s] - ref_s)) <= 1e-10 * scale
 
 
-def test_chunked_and_hdf5_input_match(rng, tmp_path):
+def test_chunked_and_hdf5_input_match(rng, tmp_path, run_file_factory):
     """Reading in many small particle chunks, from an open h5py dataset, gives the same result."""
     x = random_walk(rng, 120, 50, 0.2)
     ref = StroboscopicMSD("x").compute(x, n_min=20)
-    path = make_run(tmp_path / "c.h5", x)
+    path = run_file_factory(tmp_path / "c.h5", x)
     with h5py.File(path, "r") as f:
         dset = f["/particles/all/position/value"]
         # load_bytes=1: slab reads straight from the file; default: one in-memory copy
@@ -202,7 +158,7 @@ def test_chunked_and_hdf5_input_match(rng, tmp_path):
     np.testing.assert_allclose(sub.msd, naive_windowed_msd(x[:, :10, :1], 20, 119), rtol=1e-10, atol=1e-14)
 
 
-def test_unwrapped_coordinates_across_boundary(rng, tmp_path):
+def test_unwrapped_coordinates_across_boundary(rng, tmp_path, run_file_factory):
     """Wrapped positions + image counts * L reproduce the true trajectory; the MSD of the
     unwrapped data (what the engine stores) is the true MSD, the wrapped one is not."""
     box = np.array([10.0, 10.0])
@@ -217,7 +173,7 @@ def test_unwrapped_coordinates_across_boundary(rng, tmp_path):
     np.testing.assert_allclose(m_unw, m_true, rtol=1e-9, atol=1e-9)
     assert m_wrp[100] < 0.5 * m_true[100]  # the wrapped MSD saturates at ~L²/6 per component
     # end to end through a run file
-    path = make_run(tmp_path / "u.h5", unwrapped, box=box)
+    path = run_file_factory(tmp_path / "u.h5", unwrapped, box=box)
     analyze_file(path, transient=0)
     np.testing.assert_allclose(load_analysis(path)["msd"]["all"], StroboscopicMSD("x").compute(true).msd,
                                rtol=1e-9, atol=1e-9)
@@ -232,7 +188,7 @@ def test_unwrapped_coordinates_across_boundary(rng, tmp_path):
 # --------------------------------------------------------------------------------------------
 
 
-def test_activity_goes_to_zero_when_motion_stops(rng, tmp_path):
+def test_activity_goes_to_zero_when_motion_stops(rng, tmp_path, run_file_factory):
     """A(0) = 1; after the particles stop (no inter-cycle steps from cycle 60 on) A(n) = 0."""
     n, nf = 100, 200
     amp = np.where(np.arange(nf - 1) < 60, 0.5 * np.exp(-np.arange(nf - 1) / 10.0), 0.0)
@@ -245,7 +201,7 @@ def test_activity_goes_to_zero_when_motion_stops(rng, tmp_path):
     # expected A(n) ≈ e^{−2n/10}: 0.018 at n = 20 (ratio of two χ²_100/100 is within 0.5..2)
     assert np.all(act.activity[20:60] < 0.1)
     np.testing.assert_allclose(act.delta2, StroboscopicMSD().compute(x).aging(1), rtol=1e-12)
-    path = make_run(tmp_path / "a.h5", x)
+    path = run_file_factory(tmp_path / "a.h5", x)
     assert analyze_file(path)["final_activity"] == 0.0
     # no motion at all: A is undefined (0/0) and flagged
     still = Activity().compute(np.ones((10, 5, 2)))
@@ -271,7 +227,7 @@ def test_relaxation_time_exact_on_exponential():
         RelaxationTime(0.0)
 
 
-def test_order_parameter_end_to_end(rng, tmp_path):
+def test_order_parameter_end_to_end(rng, tmp_path, run_file_factory):
     """Frames whose steps are ±sqrt(v(n)) for every particle have Δ²(n, 1) = v(n) exactly:
     τ from frames equals the analytic value and OP is the window mean of v(n)."""
     n, nf, c, tau0 = 20, 120, 2.0, 9.0
@@ -288,19 +244,19 @@ def test_order_parameter_end_to_end(rng, tmp_path):
     assert op.op == pytest.approx(v[60:100].mean(), rel=1e-10)
     assert op.window == (60, 100)
     # the same numbers through analyze_file
-    path = make_run(tmp_path / "op.h5", x)
+    path = run_file_factory(tmp_path / "op.h5", x)
     s = analyze_file(path, transient=60, window=40)
     assert s["op"] == pytest.approx(op.op, rel=1e-12)
     assert s["tau"] == pytest.approx(op.tau, rel=1e-12) and s["tau_status"] == "crossed"
 
 
-def test_order_parameter_scan_reads_phi(rng, tmp_path):
+def test_order_parameter_scan_reads_phi(rng, tmp_path, run_file_factory):
     """OP(φ), τ(φ) over runs, φ = Σ πR²/(L_x L_y) from each file, sorted by φ."""
     paths, phis = [], []
     for i, r in enumerate((0.6, 0.4, 0.5)):
         x = random_walk(rng, 40, 30, 0.1 * (i + 1))
         radius = np.full(30, r)
-        paths.append(make_run(tmp_path / f"s{i}.h5", x, radius=radius))
+        paths.append(run_file_factory(tmp_path / f"s{i}.h5", x, radius=radius))
         phis.append(30 * math.pi * r**2 / 400.0)
     analyze_file(paths[0])  # one stored, two computed on the fly
     scan = OrderParameterScan().compute(paths)
@@ -376,11 +332,11 @@ def _snapshot(path):
     return snap
 
 
-def test_analyze_file_writes_analysis_and_nothing_else(rng, tmp_path):
+def test_analyze_file_writes_analysis_and_nothing_else(rng, tmp_path, run_file_factory):
     n = 40
     x = random_walk(rng, 80, n, 0.2)
     species = np.r_[np.zeros(n // 2, int), np.ones(n // 2, int)]
-    path = make_run(tmp_path / "r.h5", x, species=species, tracers=make_tracers(rng, [0, 30]))
+    path = run_file_factory(tmp_path / "r.h5", x, species=species, tracers=make_tracers(rng, [0, 30]))
     before = _snapshot(path)
     s = analyze_file(path, transient=20, k_max=12)
     assert _snapshot(path) == before
@@ -405,10 +361,10 @@ def test_analyze_file_writes_analysis_and_nothing_else(rng, tmp_path):
     assert run.period == PERIOD and run.dt == DT and list(run.driven) == [1, 0]
 
 
-def test_analyze_picks_integer_cycles(rng, tmp_path):
+def test_analyze_picks_integer_cycles(rng, tmp_path, run_file_factory):
     """With 4 frames per cycle the stroboscopic analysis uses every 4th frame (t = nT)."""
     x = random_walk(rng, 81, 20, 0.1)
-    path = make_run(tmp_path / "f4.h5", x, frames_per_cycle=4)
+    path = run_file_factory(tmp_path / "f4.h5", x, frames_per_cycle=4)
     analyze_file(path, transient=0)
     res = load_analysis(path)
     strobe = x[::4]
@@ -419,7 +375,7 @@ def test_analyze_picks_integer_cycles(rng, tmp_path):
     np.testing.assert_allclose(small["activity"]["delta2"], res["activity"]["delta2"], rtol=1e-12)
 
 
-def test_error_paths(tmp_path, rng):
+def test_error_paths(tmp_path, rng, run_file_factory):
     assert issubclass(AnalysisError, ValueError)
     missing = tmp_path / "nope.h5"
     with pytest.raises(AnalysisError, match="nope.h5"):
@@ -433,15 +389,15 @@ def test_error_paths(tmp_path, rng):
         f.create_group("h5md")
     with pytest.raises(AnalysisError, match=r"other\.h5.*/particles/all/position"):
         read_run(other)
-    empty = make_run(tmp_path / "empty.h5", np.zeros((0, 3, 2)))
+    empty = run_file_factory(tmp_path / "empty.h5", np.zeros((0, 3, 2)))
     with pytest.raises(AnalysisError, match="no frames"):
         read_run(empty)
-    nodt = make_run(tmp_path / "nodt.h5", np.zeros((3, 3, 2)))
-    with h5py.File(nodt, "a") as f:
+    nodt = run_file_factory(tmp_path / "nodt.h5", np.zeros((3, 3, 2)))
+    with h5py.File(nodt, "a") as f:  # by hand: the writer always stores dt (a damaged or foreign file)
         del f["parameters/taichi_gran"].attrs["dt"]
     with pytest.raises(AnalysisError, match="'dt'"):
         read_run(nodt)
-    good = make_run(tmp_path / "good.h5", random_walk(rng, 10, 4, 0.1))
+    good = run_file_factory(tmp_path / "good.h5", random_walk(rng, 10, 4, 0.1))
     with pytest.raises(AnalysisError, match="no /analysis"):
         load_analysis(good)
     with pytest.raises(ValueError, match="component"):
@@ -463,7 +419,8 @@ def test_error_paths(tmp_path, rng):
 # --------------------------------------------------------------------------------------------
 
 
-def test_every_plot_kind_writes_png(rng, tmp_path):
+@pytest.mark.slow
+def test_every_plot_kind_writes_png(rng, tmp_path, run_file_factory):
     paths = []
     n = 60
     species = np.r_[np.zeros(n // 2, int), np.ones(n // 2, int)]
@@ -471,8 +428,8 @@ def test_every_plot_kind_writes_png(rng, tmp_path):
         amp = 0.3 * np.exp(-np.arange(59) / (5.0 * (i + 1)))
         steps = rng.normal(size=(59, n, 2)) * amp[:, None, None]
         x = rng.uniform(0, 20, (1, n, 2)) + np.concatenate([np.zeros((1, n, 2)), np.cumsum(steps, 0)])
-        p = make_run(tmp_path / f"p{i}.h5", x, species=species, radius=np.full(n, r), f0=10.0 * (i + 1),
-                     tracers=make_tracers(rng, [1, 40], drift=0.01 * i))
+        p = run_file_factory(tmp_path / f"p{i}.h5", x, species=species, radius=np.full(n, r), f0=10.0 * (i + 1),
+                             tracers=make_tracers(rng, [1, 40], drift=0.01 * i))
         paths.append(p)
     analyze_file(paths[0])  # mix of stored and on-the-fly analyses
     for kind in plots.KINDS:

@@ -6,28 +6,30 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from conftest import make_scene, make_sim
-from taichi_gran.contacts import pair_force
+from taichi_gran.engine.contacts import ContactLaw, pair_force
 
 KN, GN = 1000.0, 0.5
+# tolerances of float64 round-off (in float32 a step of Δt = 1e-5 moves a disk near x = 6 by ~10 ulp only)
+FLOAT64 = pytest.mark.only_on(fp="float64", reason="tolerances at float64 round-off")
 
 
 def m_sphere(r):
     return 4.0 * math.pi / 3.0 * r ** 3
 
 
+@FLOAT64
 @pytest.mark.parametrize("ra,rb", [(0.5, 0.5), (0.5, 0.7), (0.7, 0.7)])
-def test_head_on_collision_restitution_and_contact_time(ra, rb):
+def test_head_on_collision_restitution_and_contact_time(ra, rb, scene_factory, sim_factory):
     """Damped spring k_n δ − m_eff γ_n δ̇: e = exp(−βπ/ω), t_c = π/ω, β = γ_n/2, ω² = k_n/m_eff − β².
 
     With Δt = 1e-5 a contact lasts ≥ 5000 steps; contact onset/end are resolved to one step,
     so e and t_c carry errors O(Δt/t_c) ≈ 2e-4 relative at most; we allow 5e-4.
     """
-    scene = make_scene(box=(12.0, 12.0), integration={"dt": 1e-5, "skin": 0.1}, contact={"kn": KN, "gamma_n": GN})
+    scene = scene_factory(box=(12.0, 12.0), integration={"dt": 1e-5, "skin": 0.1}, contact={"kn": KN, "gamma_n": GN})
     sp = [0 if ra == 0.5 else 1, 0 if rb == 0.5 else 1]
     v0 = 0.5
     x = [[6.0 - ra - 0.01, 6.0], [6.0 + rb + 0.01, 6.0]]
-    sim = make_sim(x, [[v0, 0.0], [-v0, 0.0]], sp, scene)
+    sim = sim_factory(x, [[v0, 0.0], [-v0, 0.0]], sp, scene)
     ma, mb = m_sphere(ra), m_sphere(rb)
     meff = ma * mb / (ma + mb)
     beta = GN / 2
@@ -60,7 +62,8 @@ def _pair_kernel(inp: ti.types.ndarray(), out: ti.types.ndarray(), update: ti.te
                                  ti.math.vec2(inp[c, 4], inp[c, 5]), inp[c, 6], inp[c, 7], inp[c, 8], inp[c, 9],
                                  inp[c, 10] * inp[c, 11] / (inp[c, 10] + inp[c, 11]),
                                  ti.math.vec2(inp[c, 12], inp[c, 13]),
-                                 inp[c, 14], inp[c, 15], inp[c, 16], inp[c, 17], inp[c, 18], inp[c, 19], update, 2)
+                                 ti.static(ContactLaw(inp[c, 14], inp[c, 15], inp[c, 16], inp[c, 17], inp[c, 18],
+                                                      inp[c, 19])), update, 2)
         out[c, 0], out[c, 1], out[c, 2], out[c, 3], out[c, 4] = F[0], F[1], tor3, xi[0], xi[1]
 
 
@@ -93,7 +96,8 @@ def oracle_pair(d, vi, vj, wi, wj, ri, rj, mi, mj, xi, kn, kt, gn, gt, mu, dt, u
     return fn_vec + ft, tor, xi
 
 
-def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng):
+@FLOAT64
+def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng, taichi_init):
     """Random touching pairs: force, torque and history agree with the oracle to round-off;
     in stick |F_t| < μ|F_n| and the spring is −k_t ξ; in slip |F_t| = μ|F_n| exactly."""
     ncase = 400
@@ -130,7 +134,8 @@ def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng):
     assert n_stick > 50 and n_slip > 50  # both regimes were exercised
 
 
-def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit():
+@FLOAT64
+def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit(taichi_init):
     """A resting contact with overlap 0.01 (F_n = 10) and a stored tangential spring ξ: inside the
     Coulomb cone (|k_t ξ| = ½ μF_n) the force is the spring −k_t ξ; at 3× the cone the force is capped
     at μ F_n and ξ rescaled onto the cone (|ξ| = μF_n/k_t). Evaluated without a history increment."""
@@ -148,20 +153,22 @@ def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit():
     assert abs(out[1, 4]) == pytest.approx(0.5 * 10.0 / kt, rel=1e-12)  # ξ rescaled onto the cone
 
 
-def _collision_pair(shift):
-    scene = make_scene(box=(10.0, 10.0), contact={"kn": KN, "gamma_n": GN, "mu": 0.5})
+def _collision_pair(scene_factory, sim_factory, shift):
+    scene = scene_factory(box=(10.0, 10.0), contact={"kn": KN, "gamma_n": GN, "mu": 0.5})
     x = np.array([[1.0, 5.0], [1.95, 5.3]])
     x[:, 0] = (x[:, 0] + shift) % 10.0
-    sim = make_sim(x, [[1.0, 0.2], [-1.0, 0.0]], [0, 0], scene, w=[3.0, -1.0])
+    sim = sim_factory(x, [[1.0, 0.2], [-1.0, 0.0]], [0, 0], scene, w=[3.0, -1.0])
     sim.run(steps=300)
     return sim.state
 
 
-def test_collision_across_periodic_boundary_equals_interior_collision():
+@FLOAT64
+def test_collision_across_periodic_boundary_equals_interior_collision(scene_factory, sim_factory):
     """The same oblique frictional collision in the middle of the box and across x = 0 gives the
     same velocities and spins (to round-off) and positions differing by the shift."""
-    a = _collision_pair(4.0)
-    b = _collision_pair(-1.5)  # disk 0 starts at x = 9.5, disk 1 at 0.45: they meet across the edge
+    a = _collision_pair(scene_factory, sim_factory, 4.0)
+    # disk 0 starts at x = 9.5, disk 1 at 0.45: they meet across the edge
+    b = _collision_pair(scene_factory, sim_factory, -1.5)
     np.testing.assert_allclose(b.velocities(), a.velocities(), atol=1e-12)
     np.testing.assert_allclose(b.angular_velocities(), a.angular_velocities(), atol=1e-12)
     shift = b.unwrapped_positions() - a.unwrapped_positions() - [-5.5, 0.0]
@@ -169,14 +176,14 @@ def test_collision_across_periodic_boundary_equals_interior_collision():
     assert np.any(a.angular_velocities() != [3.0, -1.0])  # friction acted
 
 
-def test_contact_history_antisymmetric_and_cleared_on_separation():
+def test_contact_history_antisymmetric_and_cleared_on_separation(scene_factory, sim_factory):
     """Swapping which particle owns the pair (internal order) negates the stored ξ and leaves
     the trajectory bit-identical; once the disks separate the history is zero."""
-    scene = make_scene(box=(10.0, 10.0), contact={"kn": KN, "gamma_n": GN, "mu": 1.0})
+    scene = scene_factory(box=(10.0, 10.0), contact={"kn": KN, "gamma_n": GN, "mu": 1.0})
     x = [[4.6, 5.0], [5.4, 5.1]]
     v = [[0.0, 1.0], [0.0, -1.0]]
-    a = make_sim(x, v, [0, 0], scene, sort=False)
-    b = make_sim(x[::-1], v[::-1], [0, 0], scene, sort=False)  # same pair, reversed ownership
+    a = sim_factory(x, v, [0, 0], scene, sort=False)
+    b = sim_factory(x[::-1], v[::-1], [0, 0], scene, sort=False)  # same pair, reversed ownership
     a.advance(20)
     b.advance(20)
     (pa,), (ha,) = a.state.contact_pairs()
@@ -195,13 +202,13 @@ def test_contact_history_antisymmetric_and_cleared_on_separation():
 
 
 @pytest.mark.parametrize("integrator", ["velocity_verlet", "euler", "explicit_euler"])
-def test_undamped_collision_energy_by_integrator(integrator):
+def test_undamped_collision_energy_by_integrator(integrator, scene_factory, sim_factory):
     """γ_n = 0 head-on small–small collision at Δt = 1e-3 (ω₀Δt = 0.062): the symplectic schemes give
     e = 1 to O((ω₀Δt)²) (measured 3e-4; we allow 1e-3); forward Euler multiplies the amplitude by
     √(1 + ω₀²Δt²) per step, i.e. e ≈ exp(π ω₀ Δt / 2) = 1.102 over the contact (within 0.5 %)."""
-    scene = make_scene(box=(12.0, 12.0), integration={"integrator": integrator, "skin": 0.1},
-                       contact={"kn": KN, "gamma_n": 0.0})
-    sim = make_sim([[5.45, 6.0], [6.55, 6.0]], [[0.5, 0.0], [-0.5, 0.0]], [0, 0], scene)
+    scene = scene_factory(box=(12.0, 12.0), integration={"integrator": integrator, "skin": 0.1},
+                          contact={"kn": KN, "gamma_n": 0.0})
+    sim = sim_factory([[5.45, 6.0], [6.55, 6.0]], [[0.5, 0.0], [-0.5, 0.0]], [0, 0], scene)
     sim.advance(600)
     v = sim.state.velocities()
     e = (v[1, 0] - v[0, 0]) / 1.0

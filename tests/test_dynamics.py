@@ -8,13 +8,19 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import make_scene, make_sim
 from taichi_gran import Scene, SceneError, Simulation, SimulationError
 from taichi_gran._taichi import available_cpus
+from taichi_gran.engine.split import SplitEngine
 
 LAMMPS = Path(__file__).parent / "data" / "lammps"
+# Tests that take the taichi_options fixture run on the session's --taichi-arch/--taichi-fp
+# (taichi_options.apply(scene)); those of the CPU structures only with --taichi-arch cpu.
+CPU = pytest.mark.only_on(arch="cpu", reason="the CPU structures (serial, split)")
+FLOAT64 = pytest.mark.only_on(fp="float64", reason="tolerances at float64 round-off")
+CPU_FLOAT64 = pytest.mark.only_on(arch="cpu", fp="float64", reason="the split structure (CPU only) in float64")
+SERIAL = pytest.param("serial", marks=CPU)
 # the split structure runs one system on every CPU thread (the test session's Taichi default)
-SPLIT = pytest.param("split", marks=pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads"))
+SPLIT = pytest.param("split", marks=[pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads"), CPU])
 
 
 def lammps_scene(case, **integration):
@@ -28,6 +34,8 @@ def lammps_scene(case, **integration):
         "initial": {"source": "lammps", "path": str(LAMMPS / "initial_n200.data"), "velocity": "keep"}})
 
 
+@pytest.mark.lammps
+@pytest.mark.only_on(arch="cpu", fp="float64", reason="bit-identity with LAMMPS at 1e-11, the CPU structures")
 @pytest.mark.parametrize("structure", ["serial", SPLIT])
 @pytest.mark.parametrize("case", ["mu1", "mu1_gt", "mu0"])
 def test_agrees_with_lammps_over_2000_steps(case, structure):
@@ -51,13 +59,14 @@ def test_agrees_with_lammps_over_2000_steps(case, structure):
     assert sim.rebuilds == meta["lammps_neighbor_builds"] + 1
 
 
-def test_results_unchanged_when_skin_changes():
+@FLOAT64
+def test_results_unchanged_when_skin_changes(taichi_options):
     """The skin only decides how often the list is rebuilt: trajectories agree to round-off
     (different summation order) for skins 0.1, 0.3 and 0.8 over 1000 steps."""
     finals = []
     for skin in (0.1, 0.3, 0.8):
         _, scene = lammps_scene("mu1", skin=skin)
-        sim = Simulation(scene)
+        sim = Simulation(taichi_options.apply(scene))
         sim.advance(1000)
         finals.append((sim.state.unwrapped_positions(), sim.rebuilds))
     for x, _ in finals[1:]:
@@ -65,12 +74,12 @@ def test_results_unchanged_when_skin_changes():
     assert finals[0][1] > finals[1][1] > finals[2][1]  # the skin did change the rebuild count
 
 
-@pytest.mark.parametrize("structure", ["serial", SPLIT])
-def test_history_table_grows_instead_of_dropping_contacts(structure):
+@pytest.mark.parametrize("structure", [SERIAL, SPLIT])
+def test_history_table_grows_instead_of_dropping_contacts(structure, taichi_options):
     """A table of capacity 1 overflows at once; the run grows it and reruns the chunk, giving
     exactly the trajectory of a large-enough table."""
     _, scene = lammps_scene("mu1")
-    scene = scene.replace(engine={"structure": structure})
+    scene = taichi_options.apply(scene).replace(engine={"structure": structure})
     ref = Simulation(scene)
     ref.advance(500)
     small = Simulation(scene.replace(integration={"neighbor_capacity": 1}))
@@ -80,13 +89,14 @@ def test_history_table_grows_instead_of_dropping_contacts(structure):
     np.testing.assert_array_equal(small.state.unwrapped_positions(), ref.state.unwrapped_positions())
 
 
-def test_momentum_conserved_without_drag_and_drive(rng):
+@FLOAT64
+def test_momentum_conserved_without_drag_and_drive(rng, taichi_options):
     """Pair forces are equal and opposite (Newton's third law applied per pair): Σ m v stays at
     its initial value to round-off (1e-12 of Σ m|v|) over 2000 frictional steps."""
     _, scene = lammps_scene("mu1")
     scene = scene.replace(species=[{"name": "small", "radius": 0.5, "driven": True, "drag": 0.0},
                                    {"name": "large", "radius": 0.7, "drag": 0.0}], drive={"F0": 0.0})
-    sim = Simulation(scene)
+    sim = Simulation(taichi_options.apply(scene))
     st = sim.state
 
     def momentum():
@@ -99,11 +109,11 @@ def test_momentum_conserved_without_drag_and_drive(rng):
     np.testing.assert_allclose(p1, p0, rtol=0, atol=1e-12 * scale)
 
 
-def _driven_disk_orbit(dt):
+def _driven_disk_orbit(scene_factory, sim_factory, dt):
     F0, gamma = 50.0, 50.0
-    scene = make_scene(species=[{"name": "s", "radius": 0.5, "driven": True, "drag": gamma}],
-                       drive={"F0": F0}, output={"tracers": [0]}, integration={"dt": dt})
-    sim = make_sim([[5.0, 5.0]], [[0.0, 0.0]], [0], scene)
+    scene = scene_factory(species=[{"name": "s", "radius": 0.5, "driven": True, "drag": gamma}],
+                          drive={"F0": F0}, output={"tracers": [0]}, integration={"dt": dt})
+    sim = sim_factory([[5.0, 5.0]], [[0.0, 0.0]], [0], scene)
     spc = scene.steps_per_cycle
     sim.advance(5 * spc)
     buf = np.zeros((spc, 1, 4))
@@ -117,7 +127,8 @@ def _driven_disk_orbit(dt):
     return math.hypot(a, b), math.atan2(-b, a), c - 5.0  # y = c + A sin(ωt − δ)
 
 
-def test_single_driven_disk_with_drag_matches_steady_state():
+@FLOAT64
+def test_single_driven_disk_with_drag_matches_steady_state(scene_factory, sim_factory):
     """m ÿ = −γ ẏ + F0 sin ωt: steady amplitude A = F0/|D|, position lag δ = arg D with
     D = −mω² + iγω, i.e. δ = π/2 + atan(mω/γ); from rest the orbit centre is F0/(γω) above the start.
 
@@ -135,20 +146,20 @@ def test_single_driven_disk_with_drag_matches_steady_state():
 
     err_continuum = []
     for dt in (1e-3, 5e-4):
-        got = np.array(_driven_disk_orbit(dt))
+        got = np.array(_driven_disk_orbit(scene_factory, sim_factory, dt))
         np.testing.assert_allclose(got, solution(dt / 2), rtol=2e-5)
         err_continuum.append(np.abs(got / solution(0.0) - 1)[:2])
     assert err_continuum[0][0] == pytest.approx(2.06e-4, rel=0.05)  # mγω²τ/(m²ω² + γ²)
     np.testing.assert_allclose(err_continuum[0] / err_continuum[1], 2.0, rtol=0.1)
 
 
-@pytest.mark.parametrize("structure", ["serial", SPLIT])
-def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path, structure):
+@pytest.mark.parametrize("structure", [SERIAL, SPLIT])
+def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path, structure, taichi_options):
     """Δt far beyond 2/ω₀ (allowed explicitly) blows up; the error names step and particle,
     the file says failed and keeps every frame written before."""
     meta, scene = lammps_scene("mu0", dt=0.05, allow_unstable_dt=True)
-    scene = scene.replace(drive={"F0": 50.0, "omega": 2 * math.pi / 0.5},  # 10 steps per cycle
-                          engine={"structure": structure})
+    scene = taichi_options.apply(scene).replace(drive={"F0": 50.0, "omega": 2 * math.pi / 0.5},  # 10 steps a cycle
+                                                engine={"structure": structure})
     sim = Simulation(scene)
     out = tmp_path / "blow.h5"
     with pytest.raises(SimulationError, match=r"step \d+: .* particle id \d+") as info:
@@ -161,10 +172,10 @@ def test_blow_up_stops_with_step_and_particle_and_keeps_frames(tmp_path, structu
         assert np.all(np.isfinite(h["particles/all/position/value"][...]))
 
 
-def test_nan_is_reported_as_non_finite():
+def test_nan_is_reported_as_non_finite(scene_factory, sim_factory):
     """A NaN velocity (e.g. from a bad input file) stops the run at the first step, naming it."""
-    scene = make_scene(species=[{"name": "s", "radius": 0.5, "drag": 1.0}])
-    sim = make_sim([[5.0, 5.0]], [[float("nan"), 0.0]], [0], scene)
+    scene = scene_factory(species=[{"name": "s", "radius": 0.5, "drag": 1.0}])
+    sim = sim_factory([[5.0, 5.0]], [[float("nan"), 0.0]], [0], scene)
     with pytest.raises(SimulationError, match=r"step 1: non-finite velocity .* particle id 0"):
         sim.advance(10)
 
@@ -176,14 +187,16 @@ def test_unstable_dt_refused_with_clear_message():
         Simulation(scene)
 
 
-def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically():
+@pytest.mark.lammps
+@FLOAT64
+def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically(taichi_options):
     """The GPU-style structure (full list, per-particle gather, parallel loops on all CPU threads)
     gives the LAMMPS trajectory to ≤ 1e-8 and is deterministic despite thread scheduling."""
     ref = np.load(LAMMPS / "ref_mu1_gt.npz")
     runs = []
     for _ in range(2):
         _, scene = lammps_scene("mu1_gt")
-        sim = Simulation(scene.replace(engine={"structure": "parallel"}))
+        sim = Simulation(taichi_options.apply(scene).replace(engine={"structure": "parallel"}))
         assert sim.structure == "parallel"
         sim.advance(1000)
         runs.append(sim.state.snapshot())
@@ -194,13 +207,14 @@ def test_parallel_structure_agrees_with_lammps_and_reruns_bit_identically():
         assert np.array_equal(runs[0][key], runs[1][key]), key
 
 
-@pytest.mark.parametrize("structure", ["serial", SPLIT, "parallel"])
-def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, structure):
+@FLOAT64
+@pytest.mark.parametrize("structure", [SERIAL, SPLIT, "parallel"])
+def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, structure, taichi_options):
     """State.permute (used by the periodic spatial re-sort) with a random order mid-run, for the
     half list and the full list: the same touching pairs with the same history (sign follows the
     owner), and the trajectory continues to round-off (only the order of the force sums changed)."""
     _, scene = lammps_scene("mu1_gt")
-    scene = scene.replace(engine={"structure": structure})
+    scene = taichi_options.apply(scene).replace(engine={"structure": structure})
     a, b = Simulation(scene), Simulation(scene)
     a.advance(500)
     b.advance(500)
@@ -214,8 +228,7 @@ def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, struct
         return ids[order], xi[order]
 
     before = contacts(b.state)
-    b.state.permute(rng.permutation(b.state.n), full_list=structure == "parallel")
-    b._prepare()
+    b.reorder(rng.permutation(b.state.n))
     after = contacts(b.state)
     np.testing.assert_array_equal(after[0], before[0])
     np.testing.assert_array_equal(after[1], before[1])
@@ -226,11 +239,12 @@ def test_renumbering_particles_keeps_contacts_history_and_trajectory(rng, struct
     assert b.rebuilds == a.rebuilds
 
 
-@pytest.mark.parametrize("structure", ["serial", SPLIT, "parallel"])
-def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, structure):
+@pytest.mark.parametrize("structure", [SERIAL, SPLIT, pytest.param("parallel", marks=pytest.mark.slow)])
+def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, structure, taichi_options):
     """With a re-sort every frame, reruns and a resume still give bit-identical frames."""
     data = {"system": {"n": 150, "phi": 0.8, "seed": 5}, "contact": {"mu": 1.0},
-            "integration": {"resort_every": 1}, "output": {"cycles": 4}, "engine": {"structure": structure}}
+            "integration": {"resort_every": 1, "precision": taichi_options.fp}, "output": {"cycles": 4},
+            "engine": {"structure": structure, "arch": taichi_options.arch}}
     full = tmp_path / "full.h5"
     sim = Simulation(Scene.from_dict(data))
     tags = sim.state.tag.copy()
@@ -243,6 +257,8 @@ def test_periodic_resort_is_deterministic_and_resumes_bit_identically(tmp_path, 
         assert np.array_equal(f["particles/all/position/value"][...], p["particles/all/position/value"][...])
 
 
+@pytest.mark.slow
+@CPU_FLOAT64
 @pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads")
 def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_path, monkeypatch):
     """The split structure (one system on all threads, spin barriers): reruns are bit-identical,
@@ -265,7 +281,7 @@ def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_pa
     np.testing.assert_allclose(xa, xs, rtol=0, atol=1e-10)
     assert ts.shape[0] == 2 * 1000  # one sample per step
 
-    monkeypatch.setattr(Simulation, "SPIN_LIMIT", 0)
+    monkeypatch.setattr(SplitEngine, "SPIN_LIMIT", 0)
     sim = Simulation(Scene.from_dict({**data, "engine": {"structure": "split"}}))
     with pytest.warns(RuntimeWarning, match="continues on the serial structure"):
         sim.run(out=tmp_path / "fallback.h5")
@@ -274,6 +290,8 @@ def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_pa
         assert np.array_equal(h["particles/all/position/value"][...], xs)
 
 
+@pytest.mark.slow
+@CPU_FLOAT64
 @pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads")
 def test_split_structure_matches_serial_for_the_surface_system():
     """The plate history is per particle and is updated by the thread that owns the particle: the
@@ -292,6 +310,7 @@ def test_split_structure_matches_serial_for_the_surface_system():
     assert np.any(a.state.plate_hist != 0) and b.rebuilds == a.rebuilds
 
 
+@CPU_FLOAT64
 @pytest.mark.skipif(available_cpus() < 2, reason="needs 2 CPU threads")
 def test_split_result_does_not_depend_on_launch_boundaries():
     """The thread ranges are cut from the state at the last rebuild (x_ref, the list), so one launch of

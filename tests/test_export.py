@@ -219,6 +219,7 @@ def test_gsd_opens_in_mdanalysis(run_file, tmp_path):
     assert u.atoms.n_atoms == 60 and len(u.trajectory) == 4
 
 
+@pytest.mark.lammps
 def test_lammps_read_data_accepts_the_export(run_file, tmp_path):
     """LAMMPS itself reads the data file (where the lammps module is installed)."""
     lammps = pytest.importorskip("lammps")

@@ -11,6 +11,8 @@ import pytest
 from taichi_gran.lammps_io import LammpsData, LammpsDataError, read_data, write_data
 
 REF = Path(__file__).parent / "data" / "lammps"
+# every test here reads LAMMPS files or compares with the LAMMPS reference trajectories
+pytestmark = pytest.mark.lammps
 CASES = ("mu1", "mu1_gt", "mu0")
 
 

@@ -1,4 +1,5 @@
-"""Tests of taichi_gran.render on synthetic run files (docs/file-layout.md)."""
+"""Tests of taichi_gran.render on synthetic run files (docs/file-layout.md), written by the engine's
+writer with prescribed positions (the ``run_file_factory`` fixture of conftest.py)."""
 import sys
 
 import h5py
@@ -15,39 +16,6 @@ from taichi_gran.render import (
     scalar_colors,
     to_rgb,
 )
-
-
-def write_run(path, positions, radius, box, species=None, velocities=None, driven=(1, 0), steps=None):
-    """Write a minimal run file in the documented layout (positions unwrapped, id order)."""
-    positions = np.asarray(positions, dtype=float)
-    n_frames, n = positions.shape[:2]
-    steps = np.arange(n_frames, dtype=np.int64) * 100 if steps is None else np.asarray(steps, dtype=np.int64)
-    if species is None:
-        species = np.arange(n) % 2
-    if velocities is None:
-        velocities = np.zeros_like(positions)
-    dt = 0.01
-    with h5py.File(path, "w") as f:
-        f.attrs["status"] = "complete"
-        f.create_group("h5md").attrs["version"] = [1, 1]
-        b = f.create_group("particles/all/box")
-        b.attrs["dimension"] = 2
-        b.attrs["boundary"] = ["periodic", "periodic"]
-        b.create_dataset("edges", data=np.asarray(box, dtype=float))
-        for name, value in (("position", positions), ("velocity", velocities)):
-            g = f.create_group(f"particles/all/{name}")
-            g.create_dataset("step", data=steps)
-            g.create_dataset("time", data=steps * dt)
-            g.create_dataset("value", data=value)
-        f["particles/all/position"].attrs["unwrapped"] = 1
-        f.create_dataset("particles/all/species", data=np.asarray(species, dtype=np.int32))
-        f.create_dataset("particles/all/radius", data=np.broadcast_to(np.asarray(radius, float), (n,)))
-        p = f.create_group("parameters/taichi_gran")
-        p.attrs["species_names"] = ["small", "large"]
-        p.attrs["driven"] = np.asarray(driven, dtype=np.int32)
-        p.attrs["dt"] = dt
-        p.attrs["steps_per_frame"] = 100
-    return str(path)
 
 
 def jittered_lattice(rng, nx, ny, spacing, jitter):
@@ -125,12 +93,12 @@ def test_disk_across_boundary_drawn_on_both_sides():
     assert render_frame([[1.0, 1.0]], 0.5, black, (5.0, 10.0), size=100).shape == (100, 50, 3)
 
 
-def test_same_frame_twice_gives_identical_bytes(tmp_path, rng):
+def test_same_frame_twice_gives_identical_bytes(tmp_path, rng, run_file_factory):
     # Random positions overlap heavily: the composition order of overlapping edges matters.
     lx = ly = 12.0
     frames = rng.uniform(0, lx, (3, 150, 2)) + rng.integers(-3, 3, (3, 150, 2)) * lx
     radius = rng.uniform(0.3, 0.7, 150)
-    run = write_run(tmp_path / "run.h5", frames, radius, (lx, ly))
+    run = run_file_factory(tmp_path / "run.h5", frames, radius=radius, box=(lx, ly), species=np.arange(150) % 2)
     a = render_run(run, frames="0,2", out_dir=tmp_path / "a", size=300)
     b = render_run(run, frames="0,2", out_dir=tmp_path / "b", size=300)
     assert [p.split("/")[-1] for p in a] == ["frame_000000.png", "frame_000200.png"]  # named by step
@@ -143,10 +111,10 @@ def test_same_frame_twice_gives_identical_bytes(tmp_path, rng):
     assert np.array_equal(direct, render_frame(frames[2], radius, np.arange(150) % 2, (lx, ly), size=300))
 
 
-def test_species_colours_follow_paper_palette(tmp_path):
+def test_species_colours_follow_paper_palette(tmp_path, run_file_factory):
     lx = ly = 10.0
     pos = np.array([[[2.5, 5.0], [7.5, 5.0]]])
-    run = write_run(tmp_path / "run.h5", pos, 1.0, (lx, ly), species=[0, 1], driven=(1, 0))
+    run = run_file_factory(tmp_path / "run.h5", pos, radius=1.0, box=(lx, ly), species=[0, 1], driven=(1, 0))
     (png,) = render_run(run, frames="-1", out_dir=tmp_path, size=100)
     img = iio.imread(png)
     assert tuple(img[50, 25]) == (0, 0, 0)  # driven: black
@@ -164,9 +132,9 @@ def test_parse_frames_forms():
     assert parse_frames([1, 1, 2], 5) == [1, 2]
 
 
-def test_errors_are_clear(tmp_path, rng, monkeypatch):
+def test_errors_are_clear(tmp_path, rng, monkeypatch, run_file_factory):
     frames = rng.uniform(0, 10, (40, 4, 2))
-    run = write_run(tmp_path / "run.h5", frames, 0.5, (10.0, 10.0))
+    run = run_file_factory(tmp_path / "run.h5", frames, radius=0.5, box=(10.0, 10.0))
 
     with pytest.raises(RenderError, match=r"frame 57 out of range: run\.h5 has 40 frames \(0\.\.39\)"):
         render_run(run, frames="57", out_dir=tmp_path)
@@ -203,7 +171,7 @@ def test_errors_are_clear(tmp_path, rng, monkeypatch):
     assert not list(tmp_path.glob("*.png"))  # nothing written before the error
 
 
-def test_displacement_and_speed_colour_moving_vs_resting(tmp_path):
+def test_displacement_and_speed_colour_moving_vs_resting(tmp_path, run_file_factory):
     # Particle 0 moves by 1.5 between frames (v = 1), particles 1..3 rest (v = 0).
     lx = ly = 10.0
     p0 = np.array([[2.0, 2.0], [7.0, 2.0], [2.0, 7.0], [7.0, 7.0]])
@@ -211,7 +179,7 @@ def test_displacement_and_speed_colour_moving_vs_resting(tmp_path):
     p1[0] += (1.5, 0.0)
     v = np.zeros((2, 4, 2))
     v[:, 0] = (1.0, 0.0)
-    run = write_run(tmp_path / "run.h5", np.stack([p0, p1]), 0.8, (lx, ly), velocities=v)
+    run = run_file_factory(tmp_path / "run.h5", np.stack([p0, p1]), radius=0.8, box=(lx, ly), velocities=v)
 
     def pixel(img, xy):  # pixel at a world position (20 px per unit, y up)
         return img[int(200 - xy[1] * 20), int(xy[0] * 20)].astype(int)
@@ -231,13 +199,13 @@ def test_displacement_and_speed_colour_moving_vs_resting(tmp_path):
     assert np.array_equal(pixel(img, p1[0]), pixel(img, p1[1]))
 
 
-def test_gif_and_tracer_paths(tmp_path):
+def test_gif_and_tracer_paths(tmp_path, run_file_factory):
     lx = ly = 10.0
     n_frames = 5
     pos = np.zeros((n_frames, 2, 2))
     pos[:, 0] = np.stack([np.linspace(1.0, 9.0, n_frames) + lx, np.full(n_frames, 5.05)], axis=1)  # unwrapped
     pos[:, 1] = (5.0, 1.0)
-    run = write_run(tmp_path / "run.h5", pos, 0.3, (lx, ly))
+    run = run_file_factory(tmp_path / "run.h5", pos, radius=0.3, box=(lx, ly))
     out = render_run(run, frames="all", out_dir=tmp_path, size=100, video="gif", fps=5, tracers=[0])
     assert len(out) == n_frames + 1 and out[-1].endswith("run_species.gif")
     gif = iio.imread(out[-1], index=None)

@@ -45,6 +45,7 @@ def quick_all(tmp_path_factory):
     return runs, figs, pngs
 
 
+@pytest.mark.slow  # (with the next: the quick_all fixture runs every quick figure, ~45 s)
 def test_quick_pipeline_writes_every_figure(quick_all):
     runs, figs, pngs = quick_all
     assert [p.parent.name for p in pngs] == list(R.FIGURES)
@@ -62,6 +63,7 @@ def test_quick_pipeline_writes_every_figure(quick_all):
     assert (figs / "fig6" / "snapshots").is_dir() and list((figs / "fig6" / "snapshots").glob("frame_*.png"))
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_runs_and_replot_needs_no_runs(quick_all):
     runs, figs, _ = quick_all
     files = sorted(runs.rglob("*.h5"))

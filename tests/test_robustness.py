@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from taichi_gran import Scene, Simulation
-from taichi_gran import storage
+from taichi_gran.runfile import writer as storage
 from taichi_gran.analysis import AnalysisError, read_run
 from taichi_gran.cli import main
 from taichi_gran.scene import SECTIONS, SceneError, _pos, load_yaml
@@ -134,7 +134,7 @@ def test_full_disk(small_disk, tmp_path, monkeypatch, capsys):
 
 
 def test_analyze_without_room_leaves_the_run_file_unchanged(tmp_path, monkeypatch):
-    import taichi_gran.analysis as an
+    import taichi_gran.analysis.pipeline as an
 
     run = tmp_path / "r.h5"
     Simulation(Scene.from_dict(FAST)).run(out=run)
@@ -354,7 +354,7 @@ def test_files_of_the_previous_writer_are_read_and_resumed(tmp_path):
         assert "frames_written" not in h.attrs and not h["particles/all/position/value"].fletcher32
     before = frames(run)
     assert read_run(run).frames.shape[0] == 4 and read_frame(run)["step"] == 300
-    from taichi_gran.render import _Run
+    from taichi_gran.runfile import RunFile as _Run
     from taichi_gran.sweep import _existing_status
 
     r = _Run(run)
@@ -396,7 +396,8 @@ def test_runs_with_the_previous_tracer_layout_are_read_rendered_and_resumed(tmp_
     the fig2 plot and the tracer paths of render read them, and a resume continues them there,
     bit-identically to a run of the new layout."""
     from taichi_gran.plots import plot
-    from taichi_gran.render import _Run, _tracer_source
+    from taichi_gran.render import _tracer_source
+    from taichi_gran.runfile import RunFile as _Run
 
     scene = Scene.from_dict(FAST)
     new, old = tmp_path / "new.h5", tmp_path / "old.h5"

@@ -209,6 +209,7 @@ def test_resume_after_a_crash_truncates_to_the_checkpoint_and_matches(tmp_path, 
         assert b.attrs["status"] == "complete"
 
 
+@pytest.mark.only_on(arch="cpu", fp="float64", reason="runs its own float32 Taichi in a subprocess, against float64")
 def test_float32_run_tracks_float64(tmp_path):
     """precision: float32 (its own Taichi initialisation, so in a subprocess): after 100 steps of a
     dilute driven system positions agree with float64 to 1e-4 (float32 resolves L·6e-8 ≈ 1e-6)."""
@@ -264,6 +265,7 @@ def test_checkpoint_survives_a_writer_killed_mid_checkpoint(tmp_path):
     np.testing.assert_array_equal(sim.state.unwrapped_positions(), frames(out)["position"][3])
 
 
+@pytest.mark.only_on(arch="cpu", fp="float64", reason="the split and serial structures (CPU only) in float64")
 @pytest.mark.skipif(available_cpus() < 2, reason="the split structure needs 2 CPU threads")
 def test_cli_engine_overrides_run_split_and_resume_serial(tmp_path, capsys):
     """`--structure` overrides engine.structure for run and resume (a busy machine can finish a split run

@@ -85,6 +85,7 @@ def _can_build_wheels_offline() -> bool:
         return (major, minor) >= (70, 1)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not _can_build_wheels_offline(), reason="needs setuptools >= 70.1 or the wheel package "
                                                              "(the test extra installs it) to build offline")
 def test_non_editable_install_runs_a_shipped_scene_elsewhere(tmp_path):

@@ -16,14 +16,27 @@ m_eff = m_i m_j/(m_i + m_j):
 The plate law (surface system) is the same tangential law against an infinitely heavy
 plate (m_eff = m) with a fixed normal load m g.
 """
+from typing import Any, NamedTuple
+
 import taichi as ti
 
 vec2 = ti.math.vec2
 
 
+class ContactLaw(NamedTuple):
+    """The pair law's coefficients (scalars in the state's precision), one ``ti.template()``."""
+
+    kn: Any  #: normal stiffness k_n
+    kt: Any  #: tangential stiffness k_t
+    gamma_n: Any  #: normal damping γ_n (per unit m_eff)
+    gamma_t: Any  #: tangential damping γ_t (per unit m_eff)
+    mu: Any  #: Coulomb friction coefficient μ
+    dt: Any  #: time step Δt (the history increment v_tr Δt)
+
+
 @ti.func
-def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
-               kn, kt, gamma_n, gamma_t, mu, dt, update_history: ti.template(), friction: ti.template()):
+def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2, law: ti.template(),
+               update_history: ti.template(), friction: ti.template()):
     """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²).
 
     Args:
@@ -31,6 +44,7 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         vi, vj, wi, wj: velocities and ω_z (half-step values inside a step).
         ri, rj: radii; meff: m_i m_j/(m_i + m_j) (the caller may cache it per list entry).
         xi: the stored tangential history ξ of the pair (owner i's sign convention).
+        law: the coefficients (:class:`ContactLaw`).
         update_history: static; 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
         friction: static; 0 drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too),
             1 has no tangential damping (γ_t = 0, the paper's case: the terms in γ_t are exactly
@@ -40,6 +54,7 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         (F, tor3, xi_new): force on i (−F on j), τ_z contribution per unit radius
         (τ_i −= R_i·tor3, τ_j −= R_j·tor3), and the updated history.
     """
+    kn, kt, gamma_n, gamma_t, mu, dt = law
     r = ti.sqrt(rsq)
     rinv = 1.0 / r
     rsqinv = 1.0 / rsq

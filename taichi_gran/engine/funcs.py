@@ -1,0 +1,258 @@
+"""The physics of one step as ``ti.func``s on views, shared by the serial and split structures.
+
+Each function takes the argument groups of :mod:`taichi_gran.engine.views` as
+``ti.template()`` parameters (``p`` particles, ``m`` model, ``nl`` neighbour list, ``grid``,
+``pairs`` pair scratch, ``tr`` tracers, ``lim`` step limits, ``terms`` the compile-time
+switches) and works on a particle range lo ≤ i < hi, so the split structure runs the same
+code per thread. Errors go to the stats block at offset ``sb`` (:mod:`.status`). The step
+order is LAMMPS's ``Verlet`` with ``fix nve/sphere`` (``docs/force-law.md``).
+"""
+import taichi as ti
+
+from .contacts import ContactLaw, pair_force, plate_force
+from .model import box_lengths, candidate_skin, contact_law, max_overlap, plate_law, skin
+from .neighbours import build_half_list, gather_candidates, min_image
+from .status import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, ST_ERR_PARTICLE, ST_ERR_STEP,
+                     ST_ERROR, ST_NEEDED, ST_REBUILDS)
+from .views import EXPLICIT_EULER, VELOCITY_VERLET, present
+
+vec2 = ti.math.vec2
+
+
+@ti.func
+def record_error(stats: ti.template(), sb, code, step, i):
+    """Record error ``code`` of particle i at ``step`` in the stats block at ``sb``, unless one is there
+    (the first error wins: it is the cause, later ones its consequences)."""
+    if stats[sb + ST_ERROR] == ERR_NONE:
+        stats[sb + ST_ERROR] = code
+        stats[sb + ST_ERR_STEP] = step
+        stats[sb + ST_ERR_PARTICLE] = i
+
+
+@ti.func
+def react(j, F, torque, f: ti.template(), tq: ti.template(), base, terms: ti.template()):
+    """Newton's third law: −F and the torque −R_j·tor3 on partner j, at slot ``base + j`` of f and tq."""
+    f[2 * (base + j)] = f[2 * (base + j)] - F[0]
+    f[2 * (base + j) + 1] = f[2 * (base + j) + 1] - F[1]
+    if ti.static(terms.friction):
+        tq[base + j] = tq[base + j] - torque
+
+
+@ti.func
+def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti.template(), stats: ti.template(),
+                sb, cand_end, lo, hi, step, update_history: ti.template(), terms: ti.template(),
+                spill: ti.template(), spill_base):
+    """Add the pair forces and torques of the owners lo ≤ i < hi (half list, Newton's third law).
+
+    Two passes, because about half of the list entries touch and a branch on that
+    mispredicts every other entry (measured: the passes take ~27 % less time):
+
+    1. over the candidate entries ``pairs.candidates[lo·capacity .. cand_end)`` (the list
+       entries that can touch, :func:`~taichi_gran.engine.neighbours.gather_candidates`): the
+       minimum-image distance; each is written to the end of a compact list of touching pairs
+       (``pairs.touching``: owner i and entry e; ``pairs.touching_del``: del), whose end only
+       advances when the pair touches, so there is no branch. The history of a pair that does
+       not touch is zeroed (LAMMPS).
+    2. over the touching pairs: the pair law, +F on i and −F on j.
+
+    Every f[i] sees the same operations in the same order as in one nested loop over the
+    list (serial: deterministic); entries that are not candidates do not touch and add
+    nothing. The entries of owners lo..hi−1 lie at lo·capacity .. hi·capacity, so their
+    contact list fits there. With a ``spill`` view (static; the split structure,
+    :mod:`taichi_gran.engine.split`) the reactions on partners j ≥ hi, which another thread
+    owns, go to this thread's spill buffers at offset ``spill_base``; ``spill`` None: serial.
+    """
+    lx, ly = box_lengths(m)
+    kn, kt, gn, gt, mu, dt = contact_law(m)
+    law = ti.static(ContactLaw(kn, kt, gn, gt, mu, dt))
+    max_ovl = max_overlap(m)
+    cap = nl.capacity
+    start = lo * cap
+    end = start
+    for a in range(start, cand_end):
+        i = pairs.candidates[2 * a]
+        e = pairs.candidates[2 * a + 1]
+        j = nl.partner[e]
+        d = min_image(vec2(p.x[2 * i], p.x[2 * i + 1]) - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
+        radsum = p.radius[i] + p.radius[j]
+        rsq = d.dot(d)
+        touch = rsq < radsum * radsum
+        pairs.touching[2 * end] = i
+        pairs.touching[2 * end + 1] = e
+        pairs.touching_del[2 * end] = d[0]
+        pairs.touching_del[2 * end + 1] = d[1]
+        if ti.static(terms.friction):
+            nl.hist[2 * e] = ti.select(touch, nl.hist[2 * e], 0.0)
+            nl.hist[2 * e + 1] = ti.select(touch, nl.hist[2 * e + 1], 0.0)
+        end += ti.cast(touch, ti.i32)
+    for c in range(start, end):
+        i = pairs.touching[2 * c]
+        e = pairs.touching[2 * c + 1]
+        j = nl.partner[e]
+        d = vec2(pairs.touching_del[2 * c], pairs.touching_del[2 * c + 1])
+        rsq = d.dot(d)  # the same operations as in pass 1: the same bits
+        ri = p.radius[i]
+        rj = p.radius[j]
+        hist = vec2(nl.hist[2 * e], nl.hist[2 * e + 1])
+        F, tor3, hist = pair_force(d, rsq, vec2(p.v[2 * i], p.v[2 * i + 1]), vec2(p.v[2 * j], p.v[2 * j + 1]),
+                                   p.w[i], p.w[j], ri, rj, nl.meff[e], hist, law, update_history, terms.friction)
+        p.f[2 * i] = p.f[2 * i] + F[0]
+        p.f[2 * i + 1] = p.f[2 * i + 1] + F[1]
+        if ti.static(terms.friction):
+            p.tq[i] = p.tq[i] - ri * tor3
+            nl.hist[2 * e] = hist[0]
+            nl.hist[2 * e + 1] = hist[1]
+        if ti.static(present(spill)):
+            if j >= hi:  # another thread owns j: into this thread's spill buffer
+                react(j, F, rj * tor3, spill.f, spill.tq, spill_base, terms)
+            else:
+                react(j, F, rj * tor3, p.f, p.tq, 0, terms)
+        else:
+            react(j, F, rj * tor3, p.f, p.tq, 0, terms)
+        # overlap δ > max_ovl·min(R): r < radsum − max_ovl·min(R), tested without a sqrt
+        lim = ri + rj - max_ovl * ti.min(ri, rj)
+        if rsq < lim * lim:
+            record_error(stats, sb, ERR_OVERLAP, step, i)
+
+
+@ti.func
+def external_force_on(i, p: ti.template(), m: ti.template(), fy, update_history: ti.template(),
+                      terms: ti.template()):
+    """Add drag −γ_v v, plate friction and the drive ``fy`` to particle i, in LAMMPS's fix order."""
+    if ti.static(terms.drag):
+        p.f[2 * i] = p.f[2 * i] - (m.drag[i] * p.v[2 * i])
+        p.f[2 * i + 1] = p.f[2 * i + 1] - (m.drag[i] * p.v[2 * i + 1])
+    if ti.static(terms.plate):
+        if m.plate_on[i]:
+            kt, gamma_t, mu, g, dt = plate_law(m)
+            fs, h = plate_force(vec2(p.v[2 * i], p.v[2 * i + 1]), p.mass[i],
+                                vec2(p.plate_hist[2 * i], p.plate_hist[2 * i + 1]), kt, gamma_t, mu, g, dt,
+                                update_history)
+            p.f[2 * i] = p.f[2 * i] + fs[0]
+            p.f[2 * i + 1] = p.f[2 * i + 1] + fs[1]
+            p.plate_hist[2 * i] = h[0]
+            p.plate_hist[2 * i + 1] = h[1]
+    if ti.static(terms.drive):
+        if m.driven[i]:
+            p.f[2 * i + 1] = p.f[2 * i + 1] + fy
+
+
+@ti.func
+def kick_drift(i, p: ti.template(), m: ti.template(), dt, terms: ti.template()):
+    """First kick and drift of particle i; clears its force and torque for the next evaluation.
+
+    ``terms.integrator``: VELOCITY_VERLET (half kick, drift), SEMI_IMPLICIT_EULER (full kick,
+    drift with the new velocity) or EXPLICIT_EULER (drift with the old velocity, full kick).
+    Returns the squared displacement since the last list build.
+    """
+    kick = 1.0 if ti.static(terms.integrator == VELOCITY_VERLET) else 2.0
+    if ti.static(terms.integrator == EXPLICIT_EULER):
+        p.x[2 * i] = p.x[2 * i] + (dt * p.v[2 * i])
+        p.x[2 * i + 1] = p.x[2 * i + 1] + (dt * p.v[2 * i + 1])
+    p.v[2 * i] = p.v[2 * i] + (kick * m.half_dt_over_m[i] * p.f[2 * i])
+    p.v[2 * i + 1] = p.v[2 * i + 1] + (kick * m.half_dt_over_m[i] * p.f[2 * i + 1])
+    if ti.static(terms.integrator != EXPLICIT_EULER):
+        p.x[2 * i] = p.x[2 * i] + (dt * p.v[2 * i])
+        p.x[2 * i + 1] = p.x[2 * i + 1] + (dt * p.v[2 * i + 1])
+    if ti.static(terms.friction):
+        p.w[i] = p.w[i] + (kick * m.half_dt_over_I[i] * p.tq[i])
+        p.tq[i] = 0.0
+    p.f[2 * i] = 0.0
+    p.f[2 * i + 1] = 0.0
+    dx = p.x[2 * i] - p.x_ref[2 * i]
+    dy = p.x[2 * i + 1] - p.x_ref[2 * i + 1]
+    return dx * dx + dy * dy
+
+
+@ti.func
+def second_kick(i, p: ti.template(), m: ti.template(), terms: ti.template()):
+    """Second half kick of particle i (velocity-Verlet only). Returns its squared speed."""
+    if ti.static(terms.integrator == VELOCITY_VERLET):
+        p.v[2 * i] = p.v[2 * i] + (m.half_dt_over_m[i] * p.f[2 * i])
+        p.v[2 * i + 1] = p.v[2 * i + 1] + (m.half_dt_over_m[i] * p.f[2 * i + 1])
+        if ti.static(terms.friction):
+            p.w[i] = p.w[i] + (m.half_dt_over_I[i] * p.tq[i])
+    return p.v[2 * i] * p.v[2 * i] + p.v[2 * i + 1] * p.v[2 * i + 1]
+
+
+@ti.func
+def store_tracers(p: ti.template(), m: ti.template(), tr: ti.template(), s, lo, hi):
+    """Store unwrapped x, y, v_x, v_y of the tracer particles lo ≤ i < hi as sample ``s`` of the chunk."""
+    lx, ly = box_lengths(m)
+    nt = tr.ids.shape[0]
+    for q in range(nt):
+        i = tr.ids[q]
+        if lo <= i and i < hi:
+            b = 4 * (s * nt + q)
+            tr.buf[b] = p.x[2 * i] + p.image[2 * i] * lx
+            tr.buf[b + 1] = p.x[2 * i + 1] + p.image[2 * i + 1] * ly
+            tr.buf[b + 2] = p.v[2 * i]
+            tr.buf[b + 3] = p.v[2 * i + 1]
+
+
+@ti.func
+def moved_flags(i, p: ti.template(), pairs: ti.template(), lim: ti.template()) -> ti.i32:
+    """Bit 1: particle i moved more than skin/2 since the list build (rebuild the list); bit 2: more
+    than the candidate skin / 2 since the candidates were gathered (gather them again)."""
+    dx = p.x[2 * i] - p.x_ref[2 * i]
+    dy = p.x[2 * i + 1] - p.x_ref[2 * i + 1]
+    cx = p.x[2 * i] - pairs.x_at_gather[2 * i]
+    cy = p.x[2 * i + 1] - pairs.x_at_gather[2 * i + 1]
+    return ti.cast(dx * dx + dy * dy > lim.rebuild_dr2, ti.i32) | \
+        (ti.cast(cx * cx + cy * cy > lim.regather_dr2, ti.i32) << 1)
+
+
+@ti.func
+def kick_range(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.template(), lim: ti.template(),
+               terms: ti.template()) -> ti.i32:
+    """First kick and drift of particles lo ≤ i < hi; returns their :func:`moved_flags`, or-ed."""
+    moved = 0
+    for i in range(lo, hi):
+        kick_drift(i, p, m, lim.dt, terms)
+        moved |= moved_flags(i, p, pairs, lim)
+    return moved
+
+
+@ti.func
+def advance_particles(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.template(), stats: ti.template(), sb,
+                      fy, lim: ti.template(), step, next_kick, terms: ti.template()) -> ti.i32:
+    """Particles lo ≤ i < hi after the pair forces: drag, plate, drive, second half kick and the
+    blow-up checks; with ``next_kick`` also the next step's first kick and drift in the same pass
+    (one sweep over the particle arrays instead of two; each particle sees the same operations
+    in the same order). Returns the or-ed :func:`moved_flags` of the particles then.
+    """
+    moved = 0
+    for i in range(lo, hi):
+        external_force_on(i, p, m, fy, 1, terms)
+        sp2 = second_kick(i, p, m, terms)
+        if not (sp2 <= lim.vmax2):  # also true for NaN
+            record_error(stats, sb, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)
+        if next_kick:
+            kick_drift(i, p, m, lim.dt, terms)
+            moved |= moved_flags(i, p, pairs, lim)
+    return moved
+
+
+@ti.func
+def rebuild_list(p: ti.template(), m: ti.template(), nl: ti.template(), grid: ti.template(), stats: ti.template(),
+                 sb, step) -> ti.i32:
+    """Rebuild the half list and count it in the stats block at ``sb``; on overflow record the
+    capacity needed and return 1."""
+    lx, ly = box_lengths(m)
+    needed = build_half_list(p, nl, grid, lx, ly, skin(m))
+    overflow = 0
+    if needed > 0:
+        stats[sb + ST_ERROR] = ERR_OVERFLOW
+        stats[sb + ST_NEEDED] = needed
+        stats[sb + ST_ERR_STEP] = step
+        overflow = 1
+    else:
+        stats[sb + ST_REBUILDS] = stats[sb + ST_REBUILDS] + 1
+    return overflow
+
+
+@ti.func
+def gather(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti.template(), lo, hi) -> ti.i32:
+    """:func:`~taichi_gran.engine.neighbours.gather_candidates` for the owners lo ≤ i < hi."""
+    lx, ly = box_lengths(m)
+    return gather_candidates(p, nl, pairs, lo, hi, lx, ly, candidate_skin(m))

@@ -1,0 +1,208 @@
+"""Neighbour structure: a cell grid and a half Verlet list that carries the contact history.
+
+Each particle i owns the pairs (i, j) with j > i (by internal index) whose distance is at
+most R_i + R_j + skin (LAMMPS's granular "size" list). The list entry holds the partner j
+and that pair's tangential history ξ, so the per-particle list *is* the fixed-capacity
+contact-history table: capacity K entries per particle. The list is rebuilt, inside the
+step kernel, only when some particle has moved more than skin/2 since the last build
+(LAMMPS ``neigh_modify every 1 delay 0 check yes``); then positions are wrapped into the
+box (image counts updated), particles are binned into cells of side ≥ the largest cutoff,
+the new list is built and each pair's history is carried over from the old list.
+
+If a particle would need more than K entries, the build stops and reports the capacity it
+needs; the simulation then restores the state and reruns with a larger table (nothing is
+silently dropped).
+"""
+
+import taichi as ti
+
+from .views import present
+
+vec2 = ti.math.vec2
+
+
+def grid_shape(box, cutoff):
+    """(n_x, n_y): cells per side, each at least the largest pair cutoff wide."""
+    return max(1, int(box[0] // cutoff)), max(1, int(box[1] // cutoff))
+
+
+@ti.func
+def min_image(d: vec2, lx, ly) -> vec2:
+    """Minimum-image displacement in the periodic box (multiplies by 1/L: no division per pair)."""
+    return vec2(d[0] - lx * ti.round(d[0] * (1.0 / lx)), d[1] - ly * ti.round(d[1] * (1.0 / ly)))
+
+
+@ti.func
+def wrap_particle(i, x: ti.template(), image: ti.template(), lx, ly):
+    """Wrap particle i into [0, L) and count its images (LAMMPS ``domain->pbc``, rebuild steps only)."""
+    for a in ti.static(range(2)):
+        side = lx if a == 0 else ly
+        if x[2 * i + a] < 0.0:
+            x[2 * i + a] = x[2 * i + a] + side
+            image[2 * i + a] = image[2 * i + a] - 1
+        if x[2 * i + a] >= side:  # also x in (−ulp, 0), which the line above rounds onto L
+            x[2 * i + a] = x[2 * i + a] - side
+            image[2 * i + a] = image[2 * i + a] + 1
+
+
+@ti.func
+def wrap_into_box(p: ti.template(), lx, ly):
+    """Wrap every particle into the box."""
+    for i in range(p.radius.shape[0]):
+        wrap_particle(i, p.x, p.image, lx, ly)
+
+
+@ti.func
+def bin_particle(i, p: ti.template(), grid: ti.template(), lx, ly, atomic: ti.template()):
+    """Put particle i into its cell (``grid.cell_of``) and count it in ``grid.start[cell + 1]``.
+
+    Clamped: a particle that blew past the box (the step's velocity check stops the run) must not
+    index outside the grid. ``atomic`` (static): count with an atomic add (parallel loops).
+    """
+    cx = ti.max(0, ti.min(ti.cast(p.x[2 * i] / lx * grid.ncx, ti.i32), grid.ncx - 1))
+    cy = ti.max(0, ti.min(ti.cast(p.x[2 * i + 1] / ly * grid.ncy, ti.i32), grid.ncy - 1))
+    c = cy * grid.ncx + cx
+    grid.cell_of[i] = c
+    if ti.static(atomic):
+        ti.atomic_add(grid.start[c + 1], 1)
+    else:
+        grid.start[c + 1] = grid.start[c + 1] + 1
+
+
+@ti.func
+def _consider(i, j, xi: vec2, ri, skin, cnt, p: ti.template(), nl: ti.template(), lx, ly) -> ti.i32:
+    """Append partner j to owner i's new list if j > i and |x_i − x_j| ≤ R_i + R_j + skin; returns
+    the new count. Branch-free: j is always written at the next free slot (the last one once the
+    list is full: an overflowing build is discarded), and the count advances only if it belongs."""
+    cap = nl.capacity
+    d = min_image(xi - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
+    cut = ri + p.radius[j] + skin  # LAMMPS's order of the sum (the same list at the cutoff)
+    nl.new_partner[i * cap + ti.min(cnt, cap - 1)] = j
+    return cnt + (ti.cast(j > i, ti.i32) & ti.cast(d.dot(d) <= cut * cut, ti.i32))
+
+
+@ti.func
+def carry_history(i, nl: ti.template()):
+    """Carry owner i's pair histories over from the old list to the new one (new pairs keep 0)."""
+    cap = nl.capacity
+    for k in range(nl.new_count[i]):
+        e = i * cap + k
+        j = nl.new_partner[e]
+        for q in range(nl.count[i]):
+            if nl.partner[i * cap + q] == j:
+                nl.new_hist[2 * e] = nl.hist[2 * (i * cap + q)]
+                nl.new_hist[2 * e + 1] = nl.hist[2 * (i * cap + q) + 1]
+
+
+@ti.func
+def commit_list(i, p: ti.template(), nl: ti.template()):
+    """Make owner i's new list the list (caching m_eff per entry in a half list) and x_ref = x."""
+    cap = nl.capacity
+    nl.count[i] = nl.new_count[i]
+    for k in range(nl.new_count[i]):
+        e = i * cap + k
+        nl.partner[e] = nl.new_partner[e]
+        if ti.static(present(nl.meff)):
+            j = nl.new_partner[e]
+            nl.meff[e] = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j])
+        nl.hist[2 * e] = nl.new_hist[2 * e]
+        nl.hist[2 * e + 1] = nl.new_hist[2 * e + 1]
+    p.x_ref[2 * i] = p.x[2 * i]
+    p.x_ref[2 * i + 1] = p.x[2 * i + 1]
+
+
+@ti.func
+def build_half_list(p: ti.template(), nl: ti.template(), grid: ti.template(), lx, ly, skin) -> ti.i32:
+    """Rebuild the half list (serial). Returns 0, or the capacity needed if the table was too small.
+
+    Arrays are flat (particle i's entries at i·capacity .. i·capacity + count). On overflow nothing
+    of the old list is changed (the new list is built in scratch arrays and only copied back on
+    success), so the caller can grow the table and retry.
+    """
+    n = p.radius.shape[0]
+    cap = nl.capacity
+    ncx, ncy = grid.ncx, grid.ncy
+    wrap_into_box(p, lx, ly)
+    # Counting sort of particles into cells (grid.start is a prefix sum of size ncx*ncy+1).
+    ncell = ncx * ncy
+    for c in range(ncell + 1):
+        grid.start[c] = 0
+    for i in range(n):
+        bin_particle(i, p, grid, lx, ly, False)
+    for c in range(ncell):
+        grid.start[c + 1] = grid.start[c + 1] + grid.start[c]
+    for c in range(ncell):
+        grid.cursor[c] = grid.start[c]
+    for i in range(n):
+        c = grid.cell_of[i]
+        grid.items[grid.cursor[c]] = i
+        grid.cursor[c] = grid.cursor[c] + 1
+    # Neighbour search over the 3×3 block of cells (fewer when a side has < 3 cells). Away from
+    # the x edges the three cells of a row are consecutive in the sorted items: one range, not three.
+    needed = 0
+    spanx = ti.min(3, ncx)
+    spany = ti.min(3, ncy)
+    for i in range(n):
+        ci = grid.cell_of[i]
+        cx = ci % ncx
+        cy = ci // ncx
+        cnt = 0
+        xi = vec2(p.x[2 * i], p.x[2 * i + 1])
+        ri = p.radius[i]
+        for oy in range(spany):
+            ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
+            if ncx >= 3 and cx >= 1 and cx <= ncx - 2:
+                row = ny * ncx + cx - 1
+                for q in range(grid.start[row], grid.start[row + 3]):
+                    cnt = _consider(i, grid.items[q], xi, ri, skin, cnt, p, nl, lx, ly)
+            else:
+                for ox in range(spanx):
+                    nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
+                    c = ny * ncx + nx
+                    for q in range(grid.start[c], grid.start[c + 1]):
+                        cnt = _consider(i, grid.items[q], xi, ri, skin, cnt, p, nl, lx, ly)
+        for k in range(ti.min(cnt, cap)):
+            nl.new_hist[2 * (i * cap + k)] = 0.0
+            nl.new_hist[2 * (i * cap + k) + 1] = 0.0
+        nl.new_count[i] = cnt
+        needed = ti.max(needed, cnt)
+    overflow = 0
+    if needed > cap:
+        overflow = needed
+    else:
+        # Carry each pair's history over from the old list (owner is always the lower index).
+        for i in range(n):
+            carry_history(i, nl)
+        for i in range(n):
+            commit_list(i, p, nl)
+    return overflow
+
+
+@ti.func
+def gather_candidates(p: ti.template(), nl: ti.template(), pairs: ti.template(), lo: ti.i32, hi: ti.i32, lx, ly,
+                      cskin) -> ti.i32:
+    """The list entries of owners lo..hi−1 that can touch soon: r < R_i + R_j + ``cskin``.
+
+    A second, inner skin (``cskin`` < skin) inside the Verlet list: an entry left out is more
+    than cskin apart, and cannot touch before some particle has moved more than cskin/2,
+    when the candidates are gathered again (``pairs.x_at_gather`` keeps the positions of this
+    gather). Pairs that do not touch keep a zero history, so leaving them out changes nothing.
+    Writes (owner i, entry e) at ``pairs.candidates[2·lo·capacity ...]`` in entry order,
+    branch-free; returns the end.
+    """
+    cap = nl.capacity
+    end = lo * cap
+    for i in range(lo, hi):
+        xi = vec2(p.x[2 * i], p.x[2 * i + 1])
+        ri = p.radius[i]
+        for k in range(nl.count[i]):
+            e = i * cap + k
+            j = nl.partner[e]
+            d = min_image(xi - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
+            reach = ri + p.radius[j] + cskin
+            pairs.candidates[2 * end] = i
+            pairs.candidates[2 * end + 1] = e
+            end += ti.cast(d.dot(d) < reach * reach, ti.i32)
+        pairs.x_at_gather[2 * i] = p.x[2 * i]
+        pairs.x_at_gather[2 * i + 1] = p.x[2 * i + 1]
+    return end

@@ -1,0 +1,134 @@
+"""What ``taichi-gran reproduce`` runs for each figure, and running it.
+
+The run table (:data:`FIG_RUNS`: which shipped scenes, one run or a series, in which folder), the shipped and
+``--quick`` scenes, and making every run complete: a missing run is run, an unfinished one continued from its
+checkpoint, a complete one skipped (a series goes through the Dask sweep of :mod:`taichi_gran.sweep`).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..scene import Scene, SceneError
+
+log = logging.getLogger(__name__)
+
+QUICK_N = 80  # disks in --quick mode
+QUICK_CYCLES = 12  # driving periods in --quick mode
+
+
+# ------------------------------------------------------------------------------------ what to run
+@dataclass(frozen=True)
+class Runs:
+    """One run (``settings`` empty) or one sweep of a shipped scene, in ``<out>/<folder>``."""
+
+    scene: str
+    folder: str
+    settings: dict = field(default_factory=dict)
+
+
+FIG_RUNS: dict[str, list[Runs]] = {
+    "fig2": [Runs("viscous_phi082_mu0", "fig2")],
+    "fig3": [Runs("viscous_phi082_mu1", "fig3")],
+    "fig4": [Runs("surface_fig4_phi0825", "fig4", {"drive.F0": [1.047198, 2.094395, 4.18879]})],
+    "fig5": [Runs("scan_viscous_F0", "scan", {"drive.F0": [50, 100, 150, 200], "system.phi": [0.76, 0.775, 0.79]}),
+             Runs("viscous_density_series", "fig5", {"system.phi": [0.74, 0.76, 0.79, 0.81]}),
+             Runs("viscous_phi0775_mu1_stripes", "fig6")],
+    "fig6": [Runs("viscous_phi0775_mu1_stripes", "fig6"),
+             Runs("scan_stripes_F0", "stripe_scan", {"drive.F0": [200]})],
+    "fig7": [Runs("viscous_phi0775_mu1_stripes", "fig6")],
+    "fig8": [Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]})],
+    "fig9": [Runs("surface_density_series", "fig9_low", {"system.phi": [0.70, 0.74, 0.755]}),
+             Runs("surface_density_series", "fig9", {"system.phi": [0.77, 0.795, 0.80, 0.805, 0.83]}),
+             Runs("surface_density_series", "fig9_seed2", {"system.phi": [0.795, 0.80, 0.805], "system.seed": [2]}),
+             Runs("surface_density_series", "fig9_phistar", {"system.phi": [0.74, 0.755, 0.77], "system.seed": [2]})],
+    "claim7": [Runs("viscous_gaussian_stripes", "claim7"), Runs("surface_low_omega_stripes", "claim7")],
+}
+FIG_RUNS["fig10"] = FIG_RUNS["fig9"]
+FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "claim7")
+
+
+def shipped_scene(name: str) -> Scene:
+    """A scene shipped with the package, by file stem (never a file of the same name in the working folder)."""
+    from importlib import resources
+
+    from ..shipped_scenes import shipped_scenes
+
+    scenes = shipped_scenes()
+    if name not in scenes:
+        raise SceneError(f"scene {name!r}: not shipped with this installation (reinstall the package)")
+    with resources.as_file(scenes[name]) as p:
+        return Scene.from_yaml(p)
+
+
+def quick_scene(scene: Scene) -> Scene:
+    """The same scene on N = QUICK_N disks for QUICK_CYCLES periods (tracers kept inside N)."""
+    n = QUICK_N
+    tracers = scene["output"]["tracers"]
+    if tracers:
+        tracers = [0, 1, n // 2, n // 2 + 1]  # the species are packed in id order: small first
+    return scene.replace(system={"n": n}, output={"cycles": QUICK_CYCLES, "tracers": tracers})
+
+
+# ------------------------------------------------------------------------------------ running
+def _single_status(path: Path, scene: Scene) -> str:
+    from ..sweep import _existing_status
+
+    state, _ = _existing_status(path, scene.data, scene["output"]["cycles"])
+    return state
+
+
+def ensure_single(scene: Scene, path: Path, progress: bool = False) -> Path:
+    """Run ``scene`` into ``path`` unless it is complete there; continue it if it is unfinished."""
+    from ..simulation import Simulation
+
+    state = _single_status(path, scene)
+    if state == "complete":
+        log.info("%s: complete, skipped", path)
+        return path
+    if state == "different":
+        raise SceneError(f"{path}: holds a complete run of a different scene or length; move it away or use "
+                         f"another --out folder")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if state == "resumable":
+        sim = Simulation.from_checkpoint(path)
+        log.info("%s: continuing from step %d (%d steps left)", path, sim.state.step, sim.steps_left())
+        sim.run(steps=sim.steps_left(), out=path, append=True, progress=progress)
+    else:
+        log.info("%s: running %s", path, scene["name"])
+        Simulation(scene).run(out=path, overwrite=path.exists(), progress=progress)
+    return path
+
+
+def run_paths(spec: Runs, out: Path, quick: bool) -> tuple[Scene, list[tuple[str, Scene, Path]]]:
+    """The base scene and the (label, scene, path) of each run of ``spec``."""
+    from ..sweep import expand_grid
+
+    base = shipped_scene(spec.scene)
+    if quick:
+        base = quick_scene(base)
+    folder = out / spec.folder
+    if not spec.settings:
+        return base, [(base["name"], base, folder / f"{base['name']}.h5")]
+    return base, [(label, sc, folder / f"{label}.h5") for label, sc in expand_grid(base, spec.settings)]
+
+
+def ensure_runs(specs: list[Runs], out: Path, quick: bool, workers: int, client=None) -> dict[str, list[Path]]:
+    """Make every run of ``specs`` complete; returns folder → run files (sweep order)."""
+    from ..sweep import run_sweep
+
+    done: dict[str, list[Path]] = {}
+    for spec in specs:
+        base, runs = run_paths(spec, out, quick)
+        if not spec.settings:
+            ensure_single(base, runs[0][2])
+        else:
+            summaries = run_sweep(base, spec.settings, out_dir=out / spec.folder, n_workers=workers,
+                                  client=client, analyze=False)
+            bad = [s for s in summaries if s["status"] != "complete"]
+            if bad:
+                raise SceneError(f"sweep {spec.scene} in {out / spec.folder}: {len(bad)} point(s) did not complete; "
+                                 f"first: {bad[0]['label']}: {bad[0]['status']}")
+        done.setdefault(spec.folder, []).extend(p for _, _, p in runs)
+    return done

@@ -1,0 +1,395 @@
+"""Reading run files: one opener, one set of checks, one error type, for every tool.
+
+:class:`RunFile` opens a file read-only and checks it once: it exists, is HDF5, holds every
+dataset a run has (:data:`~taichi_gran.runfile.layout.REQUIRED`) with consistent shapes, and its
+frames are the ones its writer recorded (:func:`recorded_frames`). Its reads name damage (a failed
+Fletcher-32 checksum) instead of passing h5py's bare OSError on. The analysis, the renderer, the
+exporter, the sweep and a scene's ``initial.source: hdf5`` all read through it; every problem
+with the file is a :class:`~taichi_gran.errors.RunFileError`.
+
+:func:`open_run`, :func:`recorded_frames` and :func:`checked_read` are the same checks on a bare
+``h5py.File`` (the engine's resume reads its checkpoint that way); :func:`read_frame` reads one
+frame as a dict.
+"""
+from __future__ import annotations
+
+import functools
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import h5py
+import numpy as np
+import yaml
+
+from ..errors import RunFileError, failure_cause
+from .layout import REQUIRED, frame_datasets, frame_fields, tracer_datasets
+
+#: "no default": :meth:`RunFile.parameter` then requires the attribute
+_MISSING = object()
+
+
+def decoded(value: Any) -> Any:
+    """An HDF5 attribute value as plain Python: bytes as str, string arrays as lists, numpy scalars as numbers."""
+    if isinstance(value, bytes):
+        return value.decode("utf-8")
+    if isinstance(value, np.ndarray) and value.dtype.kind in "OSU":
+        return [decoded(x) for x in value.tolist()]
+    if isinstance(value, (list, tuple)):
+        return [decoded(x) for x in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _damage(exc: OSError) -> str:
+    """Why a read failed: a failed checksum (h5py says 'filter') or the OS error."""
+    return "checksum mismatch (the data are damaged)" if "filter" in str(exc) else failure_cause(exc)
+
+
+class CheckedDataset:
+    """An h5py dataset whose failed reads (a Fletcher-32 checksum, a damaged chunk) raise a
+    RunFileError naming the file and the dataset; ``shape``, ``ndim``, ``dtype``, ``name`` and the
+    other attributes are the dataset's."""
+
+    def __init__(self, dataset: h5py.Dataset, path=None):
+        self.dataset = dataset
+        self.path = os.fspath(path) if path is not None else dataset.file.filename
+
+    def __getattr__(self, name):
+        return getattr(self.dataset, name)
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, selection):
+        try:
+            return self.dataset[selection]
+        except OSError as e:
+            raise RunFileError(f"{self.path}: cannot read {self.dataset.name}: {_damage(e)}") from None
+
+
+def checked_read(h: h5py.File, key: str, selection=(), path=None):
+    """``h[key][selection]``, with damage (a failed checksum, an unreadable chunk) named as a RunFileError."""
+    return CheckedDataset(h[key], path or h.filename)[selection]
+
+
+def open_run(path) -> h5py.File:
+    """Open a run file read-only, refusing a file that is missing, not HDF5 or not a run.
+
+    Raises:
+        RunFileError: the message names the file and what is wrong (the missing datasets).
+    """
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise RunFileError(f"{p}: no such file")
+    try:
+        h = h5py.File(p, "r")
+    except OSError as e:
+        if "lock" in str(e).lower():
+            hint = ("; the file is locked by a writer (run still going?): wait for it, or read with "
+                    "HDF5_USE_FILE_LOCKING=FALSE")
+        else:
+            hint = "; not an HDF5 file, or still being written?"
+        raise RunFileError(f"{p} is not a taichi_gran run: not a readable HDF5 file (cannot open as HDF5: "
+                           f"{str(e).strip()}){hint}") from None
+    missing = [k for k in REQUIRED if k not in h]
+    if missing:
+        h.close()
+        raise RunFileError(f"{p} is not a taichi_gran run: missing {', '.join('/' + k for k in missing)} "
+                           f"(see docs/file-layout.md)")
+    return h
+
+
+def recorded_frames(h: h5py.File, path=None) -> int:
+    """The number of frames a reader may use, after checking them against the writer's record.
+
+    A file of this writer records ``frames_written`` and ``last_frame_step`` after each frame's
+    data is flushed: every frame dataset must hold at least that many frames (one more is a frame
+    whose writer was stopped mid-way, and is not used) and the last recorded frame's step must be
+    the recorded one. A file of an older writer has no record: its frames are used as they are
+    (the shortest frame dataset), unverified.
+
+    Raises:
+        RunFileError: the frames are not the ones the writer recorded (the message names them).
+    """
+    path = path or h.filename
+    expected = frame_datasets(h)  # only the fields the file says it stores (output.fields)
+    lengths = {k: h[k].shape[0] for k in expected if k in h}
+    available = min(lengths.values(), default=0)
+    if "frames_written" not in h.attrs:  # legacy file: not verified
+        return available
+    recorded = int(h.attrs["frames_written"])
+    short = {k: n for k, n in lengths.items() if n < recorded}
+    if short or len(lengths) < len(expected):
+        what = ", ".join(f"/{k} has {n}" for k, n in short.items()) or "frame datasets are missing"
+        raise RunFileError(f"{path}: damaged: the writer recorded {recorded} frames but {what}")
+    if recorded:
+        last = int(checked_read(h, "particles/all/position/step", recorded - 1, path))
+        if last != int(h.attrs["last_frame_step"]):
+            raise RunFileError(f"{path}: damaged: frame {recorded - 1} has step {last}, the writer recorded "
+                               f"step {int(h.attrs['last_frame_step'])}")
+    return recorded
+
+
+def missing_field(path, h: h5py.File, field: str, needed_for: str) -> str:
+    """The message for a reader that needs a frame field the run did not store (``output.fields``)."""
+    return (f"{path}: stores no {field} frames (it was run with output.fields = [{', '.join(frame_fields(h))}]), "
+            f"needed for {needed_for}; run the scene with {field} in output.fields")
+
+
+def read_tracers(h: h5py.File, path=None) -> dict | None:
+    """The tracer samples of a run file (either layout) as arrays, cut to the recorded samples.
+
+    Returns:
+        None, or a dict with ``id`` (K,), ``step`` (S,), ``time`` (S,), ``position`` (S, K, 2)
+        (unwrapped) and ``velocity`` (S, K, 2) where stored.
+
+    Raises:
+        RunFileError: damaged tracer data.
+    """
+    t = tracer_datasets(h)
+    if t is None:
+        return None
+    ns = t.samples
+    path = path or h.filename
+
+    def read(ds, selection):
+        return np.asarray(CheckedDataset(ds, path)[selection])
+
+    out = {"id": read(t.id, ()), "step": read(t.step, slice(ns)), "position": read(t.position, slice(ns))}
+    if t.time is not None:
+        out["time"] = read(t.time, slice(ns))
+    if t.velocity is not None:
+        out["velocity"] = read(t.velocity, slice(ns))
+    return out
+
+
+@dataclass
+class Frame:
+    """One run frame, in id order.
+
+    Attributes:
+        index: frame number in the run file (0 = the initial state).
+        step: integration step.
+        time: simulated time (step × Δt).
+        position: (N, 2) unwrapped positions.
+        velocity: (N, 2) velocities, or None if the run does not store them.
+        angular_velocity: (N,) ω_z, or None if the run does not store them.
+    """
+
+    index: int
+    step: int
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray | None
+    angular_velocity: np.ndarray | None
+
+
+class RunFile:
+    """A run file open for reading, checked on opening (``docs/file-layout.md``, ``docs/run-files.md``).
+
+    Opening refuses a file that is missing, not HDF5, lacks a dataset every run has, has shapes
+    that do not fit together, or whose frames are not the ones its writer recorded. Every read
+    through it names damage. Use it as a context manager (or call :meth:`close`).
+
+    Args:
+        path: the run file.
+
+    Attributes:
+        path: the file (str); ``name`` its base name.
+        h5: the open ``h5py.File``.
+        n: N, the number of particles.
+        n_frames: F, the frames readers use: those the writer recorded (all of an older file's).
+        step: (F,) integration step of each frame.
+        time: (F,) time of each frame (``step * dt``).
+        box: (2,) box side lengths (L_x, L_y).
+        radius: (N,) disk radii R_i.
+        species: (N,) species index of each particle.
+        fields: the per-particle fields the frames store (``output.fields``).
+        positions: the (F', N, 2) unwrapped positions r_i(t_n), id order, read on demand (an h5py
+            dataset whose reads name damage; F' may exceed F by a frame begun but not recorded).
+
+    The run's parameters (``dt``, ``period``, ``steps_per_frame``, ``species_names``, ``driven``,
+    ``scene_yaml``) are read on first use: a file without one is refused only by a reader that
+    needs it (:meth:`parameter`).
+
+    Raises:
+        RunFileError: any of the problems above; the message names the file and what is wrong.
+    """
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        self.name = os.path.basename(self.path)
+        self.h5 = open_run(self.path)
+        try:
+            self._read_constants()
+        except BaseException:
+            self.h5.close()
+            raise
+
+    def _read_constants(self) -> None:
+        part = "particles/all/"
+        self.positions = self.dataset(part + "position/value")
+        self.box = np.asarray(self.read(part + "box/edges"), dtype=np.float64).reshape(-1)
+        self.radius = np.asarray(self.read(part + "radius"), dtype=np.float64)
+        self.species = np.asarray(self.read(part + "species"), dtype=np.int64)
+        pos = self.positions
+        n = self.radius.shape[0] if self.radius.ndim == 1 else None
+        fits = n is not None and pos.ndim == 3 and pos.shape[1:] == (n, 2) and self.species.shape == (n,)
+        if not fits or self.box.shape != (2,):
+            raise RunFileError(
+                f"{self.path} is not a taichi_gran run: /{part}position/value has shape {pos.shape}, radius "
+                f"{self.radius.shape}, species {self.species.shape}, box/edges {self.box.shape}; expected "
+                f"(F, N, 2), (N,), (N,), (2,)")
+        self.n = int(n)
+        step, time = self.h5[part + "position/step"], self.h5[part + "position/time"]
+        # a run being written may have one dataset a frame ahead of another: only frames all of them hold,
+        # and of those only the ones the writer recorded
+        self.n_frames = min(pos.shape[0], step.shape[0], time.shape[0], recorded_frames(self.h5, self.path))
+        self.step = np.asarray(self.read(part + "position/step", slice(self.n_frames)), dtype=np.int64)
+        self.time = np.asarray(self.read(part + "position/time", slice(self.n_frames)), dtype=np.float64)
+        self.fields = frame_fields(self.h5)
+
+    # ------------------------------------------------------------------ opening and closing
+    def close(self) -> None:
+        """Close the file."""
+        self.h5.close()
+
+    def __enter__(self) -> "RunFile":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ reads
+    def read(self, key: str, selection=()):
+        """``h5[key][selection]``, damage named (see :func:`checked_read`)."""
+        return checked_read(self.h5, key, selection, self.path)
+
+    def dataset(self, key: str) -> CheckedDataset:
+        """The dataset ``key``, for reads on demand that name damage."""
+        return CheckedDataset(self.h5[key], self.path)
+
+    def values(self, field: str, needed_for: str) -> CheckedDataset:
+        """The (F', N, ...) values of a frame field (``velocity``, ``angular_velocity``, ``position``).
+
+        Raises:
+            RunFileError: the run did not store that field (``output.fields``); the message says
+                what needed it (``needed_for``).
+        """
+        key = f"particles/all/{field}/value"
+        if field not in self.fields or key not in self.h5:
+            raise RunFileError(missing_field(self.path, self.h5, field, needed_for))
+        return self.dataset(key)
+
+    def frame(self, index: int) -> Frame:
+        """Frame ``index`` (negative counts from the end) with every field the run stores at its step.
+
+        Raises:
+            RunFileError: no frames, or no such frame.
+        """
+        nf = self.n_frames
+        if nf == 0:
+            raise RunFileError(f"{self.path}: has no frames")
+        if not -nf <= index < nf:
+            raise RunFileError(f"{self.path}: frame {index} out of range (the file has {nf} frames, 0..{nf - 1})")
+        index %= nf
+        step = int(self.step[index])
+        return Frame(index=index, step=step, time=float(self.time[index]),
+                     position=np.asarray(self.positions[index], dtype=np.float64),
+                     velocity=self._field_at("velocity", index, step),
+                     angular_velocity=self._field_at("angular_velocity", index, step))
+
+    def _field_at(self, field: str, index: int, step: int) -> np.ndarray | None:
+        """Frame ``index`` of a field, or None if the run does not store it at that step."""
+        group = f"particles/all/{field}/"
+        if field not in self.fields or group + "value" not in self.h5 or group + "step" not in self.h5:
+            return None
+        if min(self.h5[group + "value"].shape[0], self.h5[group + "step"].shape[0]) <= index:
+            return None
+        if int(self.read(group + "step", index)) != step:
+            return None
+        return np.asarray(self.read(group + "value", index), dtype=np.float64)
+
+    def tracers(self) -> dict | None:
+        """The tracer samples as arrays (see :func:`read_tracers`), or None."""
+        return read_tracers(self.h5, self.path)
+
+    # ------------------------------------------------------------------ parameters (read once)
+    def parameter(self, key: str, default: Any = _MISSING) -> Any:
+        """An attribute of ``/parameters/taichi_gran``, decoded (see :func:`decoded`).
+
+        Raises:
+            RunFileError: the file lacks it and no ``default`` was given.
+        """
+        attrs = self.h5["parameters/taichi_gran"].attrs
+        if key in attrs:
+            return decoded(attrs[key])
+        if default is _MISSING:
+            raise RunFileError(f"{self.path}: not a taichi_gran run file: /parameters/taichi_gran lacks attribute "
+                               f"{key!r}")
+        return default
+
+    @functools.cached_property
+    def dt(self) -> float:
+        """Integration time step Δt."""
+        return float(self.parameter("dt"))
+
+    @functools.cached_property
+    def period(self) -> float:
+        """Driving period T = 2π/ω."""
+        return float(self.parameter("period"))
+
+    @functools.cached_property
+    def steps_per_frame(self) -> int | None:
+        """Steps between frames (None if not stored)."""
+        spf = self.parameter("steps_per_frame", None)
+        return None if spf is None else int(spf)
+
+    @functools.cached_property
+    def species_names(self) -> list:
+        """Name of each species index."""
+        names = self.parameter("species_names")
+        return [str(s) for s in (names if isinstance(names, list) else [names])]
+
+    @functools.cached_property
+    def driven(self) -> np.ndarray:
+        """(S,) 0/1 per species: feels F0 sin(ωt) ŷ."""
+        return np.atleast_1d(np.asarray(self.parameter("driven"), dtype=np.int64))
+
+    @functools.cached_property
+    def scene_yaml(self) -> str:
+        """The fully resolved scene the run was made from (YAML text); '' if the file has none."""
+        return str(self.parameter("scene_yaml", ""))
+
+    def scene_data(self) -> dict:
+        """The stored scene as a mapping.
+
+        Raises:
+            RunFileError: the file stores no scene.
+        """
+        return yaml.safe_load(self.parameter("scene_yaml"))
+
+    @property
+    def status(self) -> str:
+        """The root ``status`` attribute (``running``, ``complete``, ``interrupted: ...``, ``failed: ...``)."""
+        return str(decoded(self.h5.attrs.get("status", "")))
+
+
+def read_frame(path, frame: int = -1) -> dict:
+    """Read one frame of a run file.
+
+    Returns:
+        dict with ``position`` (unwrapped), ``velocity``, ``angular_velocity`` (None for a
+        field the run does not store, ``output.fields``), ``radius``, ``species``, ``box``,
+        ``step`` (all in id order).
+
+    Raises:
+        RunFileError: not a run file, no such frame, or frames that are damaged.
+    """
+    with RunFile(path) as run:
+        fr = run.frame(frame)
+        return {"position": fr.position, "velocity": fr.velocity, "angular_velocity": fr.angular_velocity,
+                "radius": run.radius, "species": run.read("particles/all/species"),  # (as stored: int32)
+                "box": tuple(run.box), "step": fr.step}

@@ -1,0 +1,103 @@
+"""The engine's plumbing: kernel arguments by name, device mirrors, typed status."""
+import hashlib
+
+import numpy as np
+import pytest
+
+from taichi_gran import Scene, Simulation
+from taichi_gran.engine import ENGINES, Err, Status
+from taichi_gran.engine.buffers import parameter_names
+from taichi_gran.engine.parallel import record_tracers, step_parallel
+from taichi_gran.engine.serial import advance, setup_forces
+from taichi_gran.engine.split import advance_split
+from taichi_gran.engine.status import N_SLOTS, ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_STEPS, fresh_stats
+
+#: what each launch passes itself; everything else must come from the engine's Buffers
+PER_LAUNCH = {
+    setup_forces: dict(step0=0, terms=None),
+    advance: dict(step0=0, nsteps=1, terms=None, tracer_ids=None, tracer_buf=None),
+    advance_split: dict(step0=0, nsteps=1, terms=None, tracer_ids=None, tracer_buf=None, parts=2, spin_limit=1,
+                        stats=None),
+    step_parallel: dict(step=1, setup=0, terms=None),
+    record_tracers: dict(tracer_ids=None, tracer_buf=None, s=0),
+}
+KERNELS = {"serial": (setup_forces, advance), "split": (setup_forces, advance_split),
+           "parallel": (step_parallel, record_tracers)}
+
+pytestmark = pytest.mark.only_on(arch="cpu", fp="float64", reason="the bits compared are cpu/float64 ones")
+
+
+def small_scene(structure="serial", **sections):
+    data = {"system": {"n": 120, "phi": 0.8, "seed": 4}, "contact": {"mu": 1.0}, "output": {"tracers": [0, 5]},
+            "engine": {"structure": structure, "threads": 2 if structure == "split" else None}}
+    for k, v in sections.items():
+        data.setdefault(k, {}).update(v)
+    return Scene.from_dict(data)
+
+
+@pytest.mark.parametrize("structure", sorted(KERNELS))
+def test_buffers_provide_every_kernel_parameter_by_name(structure):
+    sim = Simulation(small_scene(structure))
+    for kernel in KERNELS[structure]:
+        kw = sim.engine.buffers.kwargs_for(kernel, **PER_LAUNCH[kernel])
+        assert tuple(kw) == parameter_names(kernel)
+
+
+def test_a_parameter_nothing_provides_is_named():
+    sim = Simulation(small_scene())
+    with pytest.raises(TypeError, match="kernel advance: no buffer provides parameter 'nsteps'"):
+        sim.engine.buffers.kwargs_for(advance, step0=0, terms=None, tracer_ids=None, tracer_buf=None)
+
+
+def _digest(sim):
+    h = hashlib.sha256()
+    for name in ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_hist"):
+        h.update(np.ascontiguousarray(getattr(sim.state, name)).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("structure", ["serial", "parallel"])
+def test_device_mirrors_give_the_same_bits(structure):
+    """The GPU path (persistent device mirrors, copies at launch boundaries) run on the CPU: the same
+    state bits and tracer samples as passing the NumPy arrays, across a table growth and a resort."""
+    runs = []
+    for on_device in (False, True):
+        sim = Simulation(small_scene(structure))
+        st = sim.state  # a table of 2 entries per particle: the setup must grow it
+        st.nb_j, st.nb_hist = np.zeros((st.n, 2), np.int32), np.zeros((st.n, 2, 2))
+        sim.engine = ENGINES[structure](sim.scene, sim.state, sim.engine.tracer_ids, on_device=on_device)
+        assert sim.engine.buffers.on_device is on_device
+        samples = []
+        for k in range(3):
+            buf = np.zeros((300, 2, 4))
+            sim.advance(300, buf)
+            samples.append(buf)
+            if k == 1:
+                sim.resort()
+        runs.append((_digest(sim), np.concatenate(samples), sim.rebuilds))
+        assert sim.state.capacity > 2
+    assert runs[0][0] == runs[1][0]
+    assert np.array_equal(runs[0][1], runs[1][1]) and runs[0][2] == runs[1][2] > 0
+
+
+def test_status_reads_the_first_error_and_says_what_it_is():
+    stats = fresh_stats()
+    stats[ST_STEPS], stats[ST_ERROR], stats[ST_ERR_STEP], stats[ST_ERR_PARTICLE] = 7, int(Err.SPEED), 12, 3
+    status = Status.from_stats(stats)
+    assert (status.steps, status.error, status.error_step, status.error_particle) == (7, Err.SPEED, 12, 3)
+    assert not status.ok and not status.did_buffer_overflow
+    assert status.describe(v_max=2.5, max_overlap=0.2) == "speed above 2.5 (0.1 R_min per step)"
+    assert Status.from_stats(fresh_stats()).ok
+
+
+def test_split_threads_merge_as_the_serial_order_would_report():
+    """Thread 1 overlaps, thread 0 blows up: the overlap (found first in a step) is reported; steps and
+    rebuilds are thread 0's."""
+    stats = np.zeros(3 * N_SLOTS, np.int64)
+    stats[ST_STEPS] = 40
+    stats[ST_ERROR], stats[ST_ERR_PARTICLE] = int(Err.NONFINITE), 2
+    stats[N_SLOTS + ST_ERROR], stats[N_SLOTS + ST_ERR_PARTICLE] = int(Err.OVERLAP), 90
+    status = Status.merge_threads(stats, 3)
+    assert (status.steps, status.error, status.error_particle) == (40, Err.OVERLAP, 90)
+    stats[N_SLOTS + ST_ERROR] = int(Err.NONE)
+    assert Status.merge_threads(stats, 3).error_particle == 2
