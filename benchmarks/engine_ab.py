@@ -72,8 +72,11 @@ def main(argv=None) -> int:
         ratios.append(times[id(old)] / times[id(new)])
     same = all(np.array_equal(getattr(new.state, a), getattr(old.state, a))
                for a in ("x", "v", "w", "f", "tq", "nb_j", "nb_hist", "image"))
+    # a 95 % bootstrap interval of the median ratio (the pairs resampled): the machine's noise, in one number
+    boot = np.random.default_rng(0).choice(ratios, size=(10_000, len(ratios)))
     result = dict(scene=args.scene, n=args.n, structure=args.structure, steps_per_chunk=chunk, pairs=args.pairs,
                   median_ratio_baseline_over_current=float(np.median(ratios)),
+                  median_ratio_95ci=[float(q) for q in np.percentile(np.median(boot, axis=1), [2.5, 97.5])],
                   ratio_quartiles=[float(np.percentile(ratios, 25)), float(np.percentile(ratios, 75))],
                   current_steps_per_s=float(chunk / np.median(t_new)),
                   baseline_steps_per_s=float(chunk / np.median(t_old)),

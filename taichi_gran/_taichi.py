@@ -8,9 +8,12 @@ compiled kernels are dropped), which only scripts that mix settings pay for.
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import math
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import taichi as ti
@@ -18,18 +21,27 @@ import taichi as ti
 _current: tuple | None = None
 
 
-def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | None = None) -> None:
+def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | None = None,
+                probe: bool = True) -> None:
     """Initialise Taichi once for ``arch`` ('cpu' or 'gpu') and ``precision``.
 
     Args:
         arch: 'cpu' (default) or 'gpu' (CUDA/Vulkan/Metal, whichever Taichi finds).
         precision: 'float64' or 'float32'; sets Taichi's default float type.
         threads: CPU thread-pool size (None: Taichi's default).
+        probe: for 'gpu', check first in a subprocess that a GPU backend works (:func:`gpu_backend`).
+
+    Raises:
+        RuntimeError: 'gpu' without a working GPU backend (instead of a silent CPU run or a crash).
     """
     global _current
     key = (arch, precision, threads)
     if _current == key:
         return
+    if arch == "gpu" and probe:
+        backend, why = gpu_backend(precision)
+        if backend is None:
+            raise RuntimeError(f"engine.arch = 'gpu': {why}; run on engine.arch: cpu")
     if _current is not None:
         ti.reset()
     ti.set_logging_level(ti.WARN)
@@ -48,6 +60,37 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints "Starting on arch=..." to stdout
         ti.init(**kwargs)
     _current = key
+
+
+_GPU_PROBE = """
+import sys
+import taichi as ti
+from taichi_gran._taichi import ensure_init
+ensure_init("gpu", sys.argv[1], probe=False)
+print("arch=" + ti.lang.impl.current_cfg().arch.name)
+"""
+
+
+@functools.cache
+def gpu_backend(precision: str = "float64") -> tuple[str | None, str]:
+    """(the GPU backend Taichi finds for ``arch=gpu``, e.g. 'cuda', or None; why not), once per process.
+
+    Probed in a subprocess: where no GPU backend works, Taichi either falls back to the CPU
+    silently or, on machines without a display, crashes in its OpenGL probe (a segmentation
+    fault), which must not take the caller's process with it.
+    """
+    try:
+        p = subprocess.run([sys.executable, "-c", _GPU_PROBE, precision], capture_output=True, text=True,
+                           timeout=300)
+    except subprocess.TimeoutExpired:
+        return None, "Taichi's GPU probe did not finish in 300 s"
+    arch = next((ln[5:] for ln in p.stdout.splitlines() if ln.startswith("arch=")), None)
+    if p.returncode != 0 or arch is None:
+        how = f"signal {-p.returncode}" if p.returncode < 0 else f"exit status {p.returncode}"
+        return None, f"Taichi's GPU probe crashed ({how})"
+    if arch in ("x64", "arm64", "cpu"):
+        return None, f"Taichi found no GPU backend (arch=gpu fell back to {arch})"
+    return arch, ""
 
 
 def available_cpus() -> int:

@@ -52,7 +52,7 @@ def _run(args) -> int:
     from .scene import Scene
     from .shipped_scenes import resolve_scene_path
     from .simulation import Simulation
-    from .storage import run_file_path
+    from .runfile import run_file_path
 
     scene = Scene.from_yaml(resolve_scene_path(args.scene))
     engine = _engine_overrides(args)
@@ -269,7 +269,7 @@ def _dispatch(args) -> int:
     try:
         from .scene import SceneError
         from .simulation import RunInterrupted, SimulationError
-        from .storage import RunWriteError
+        from .runfile import RunWriteError
     except (ImportError, KeyboardInterrupt) as e:
         print(f"taichi-gran: cannot start: {type(e).__name__}: {e}", file=sys.stderr)
         return 1

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis._compute import Compute, computed_property
+
 __all__ = ["sample_cycles", "CycleLoops", "contact_pairs"]
 
 
@@ -63,7 +65,7 @@ def contact_pairs(positions: np.ndarray, radius: np.ndarray, box) -> set[tuple[i
     return {(int(a), int(b)) for a, b in cand[touch]}
 
 
-class CycleLoops:
+class CycleLoops(Compute):
     """Loop areas, closure and persistent contacts over one driving period.
 
     Args:
@@ -101,44 +103,34 @@ class CycleLoops:
         self._n = path.shape[1]
         return self
 
-    def _check(self):
-        if self._area is None:
-            raise RuntimeError("CycleLoops: call compute() first")
-
-    @property
+    @computed_property
     def area(self) -> np.ndarray:
         """(N,) signed loop areas A_i (d²; > 0 anticlockwise)."""
-        self._check()
         return self._area
 
-    @property
+    @computed_property
     def closure(self) -> np.ndarray:
         """(N,) |r_i(t_{n+1}) − r_i(t_n)|."""
-        self._check()
         return self._closure
 
-    @property
+    @computed_property
     def extent(self) -> np.ndarray:
         """(N,) largest distance from the start reached during the cycle (the loop's size)."""
-        self._check()
         return self._extent
 
-    @property
+    @computed_property
     def contacts_start(self) -> int:
         """Contacts at the cycle's start."""
-        self._check()
         return len(self._start)
 
-    @property
+    @computed_property
     def contacts_persistent(self) -> int:
         """Contacts present at every sampled instant of the cycle."""
-        self._check()
         return len(self._persistent)
 
-    @property
+    @computed_property
     def particles_in_persistent_contact(self) -> float:
         """Fraction of the particles with at least one persistent contact."""
-        self._check()
         touched = np.zeros(self._n, bool)
         for i, j in self._persistent:
             touched[i] = touched[j] = True

@@ -56,7 +56,10 @@ class Simulation:
             scene = Scene.from_yaml(scene)
         self.scene = scene
         integ = scene["integration"]
-        ensure_init(scene["engine"]["arch"], integ["precision"], scene["engine"]["threads"])
+        try:
+            ensure_init(scene["engine"]["arch"], integ["precision"], scene["engine"]["threads"])
+        except RuntimeError as e:  # arch 'gpu' where no GPU backend works
+            raise SceneError(str(e)) from None
         self.dt, self.dt_limit = integ["dt"], checked_dt_limit(scene)
         self.state = state if state is not None else initial_state(scene)
         st = self.state
@@ -66,15 +69,14 @@ class Simulation:
         if bad:
             raise SceneError(f"output.tracers = {tracers}: ids {bad} do not exist (N = {st.n})")
         self._tracer_ids = np.asarray(tracers, dtype=np.int64)
-        self._structure = structure_of(scene)
-        self.engine = self._make_engine()
+        self.engine = self._make_engine(structure_of(scene))
         self.rebuilds = 0
         self.wall_time = 0.0
 
-    def _make_engine(self) -> Engine:
+    def _make_engine(self, structure: str, on_device: bool | None = None) -> Engine:
         internal = np.empty(self.state.n, np.int32)
         internal[self.state.tag] = np.arange(self.state.n, dtype=np.int32)  # id → internal index
-        return make_engine(self.scene, self.state, internal[self._tracer_ids], self._structure)
+        return make_engine(self.scene, self.state, internal[self._tracer_ids], structure, on_device)
 
     @property
     def structure(self) -> str:
@@ -118,7 +120,8 @@ class Simulation:
         """Renumber the particles (new internal index k holds old particle ``order[k]``), keeping
         every contact and its history (:meth:`State.permute`); results change at round-off only."""
         self.state.permute(order, full_list=not self.engine.half_list)
-        self.engine = self._make_engine()
+        # the same structure (a split run that fell back stays serial) and the same arrays' home
+        self.engine = self._make_engine(self.engine.structure, self.engine.buffers.on_device)
 
     def resort(self) -> None:
         """Renumber particles along the cell grid again: diffusion slowly scatters a sorted order,
@@ -139,13 +142,15 @@ class Simulation:
                 build the list; forces at (x0, v0), no history increment   # Verlet::setup
             write frame 0; checkpoint                              # a new file only
             repeat in chunks of one frame interval (stroboscopic frames by default):
-                snapshot; one launch of the chunk, every step being
+                snapshot; run the chunk (one launch; the parallel structure: one per step),
+                every step being (velocity Verlet; the Euler integrators kick once, in full)
                     v += ½Δt f/m;  x += Δt v;  ω += ½Δt τ/I
                     rebuild the list if some particle moved > skin/2
                     pair forces at (x_{n+1}, v_{n+½}, ω_{n+½}), history incremented
                     f −= γ_v v;  plate friction;  f_y += F0 sin(ω t_{n+1}) on driven species
                     v += ½Δt f/m;  ω += ½Δt τ/I
                 table too small   → restore the snapshot, grow it, rerun (the same bits)
+                split threads did not all start → restore, warn, rerun it and go on serially
                 blow-up / overlap → SimulationError (step, particle); frames before it kept
                 write the frame and tracer samples; every resort_every frames re-sort
                 checkpoint after checkpoint_every frames or checkpoint_seconds

@@ -25,12 +25,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .analysis._compute import read_only  # read-only views of results, as the analysis classes return
+from .analysis._compute import Compute, computed_property, read_only  # the analysis classes' pattern
 
 __all__ = ["StructureFactor2D", "StripeOrder"]
 
 
-class StructureFactor2D:
+class StructureFactor2D(Compute):
     """S(q) on the reciprocal lattice, k_x = −K..K, k_y = 0..K (S(−q) = S(q) fills the other half).
 
     Args:
@@ -73,44 +73,35 @@ class StructureFactor2D:
         self._n = len(pos)
         return self
 
-    def _check(self):
-        if self._S is None:
-            raise RuntimeError("StructureFactor2D: call compute() first")
-
-    @property
+    @computed_property
     def S(self) -> np.ndarray:
         """(2K+1, K+1) S(q_x, q_y), rows k_x = −K..K, columns k_y = 0..K (S(0, 0) = N_s)."""
-        self._check()
         return self._S
 
-    @property
+    @computed_property
     def qx(self) -> np.ndarray:
         """(2K+1,) q_x = 2πk_x/L_x."""
-        self._check()
         return self._qx
 
-    @property
+    @computed_property
     def qy(self) -> np.ndarray:
         """(K+1,) q_y = 2πk_y/L_y."""
-        self._check()
         return self._qy
 
-    @property
+    @computed_property
     def n_particles(self) -> int:
         """N_s."""
-        self._check()
         return self._n
 
-    @property
+    @computed_property
     def full_map(self) -> np.ndarray:
         """(2K+1, 2K+1) S on k_y = −K..K too (by S(−q) = S(q)), rows k_y, columns k_x: an image."""
-        self._check()
         upper = self._S.T  # rows k_y = 0..K, columns k_x = −K..K
         lower = upper[:0:-1, ::-1]  # k_y = −K..−1 from S(−q) = S(q)
         return np.vstack([lower, upper])
 
 
-class StripeOrder:
+class StripeOrder(Compute):
     """Stripe order parameter of the driven species' pattern (module docstring).
 
     Args:
@@ -144,36 +135,27 @@ class StripeOrder:
         self._peak_y = float(sf.qy[1 + int(np.argmax(s_y))])
         return self
 
-    def _check(self):
-        if self._ratio is None:
-            raise RuntimeError("StripeOrder: call compute() first")
-
-    @property
+    @computed_property
     def ratio(self) -> float:
         """Ψ = max S(0, q_y) / max S(q_x, 0) over the low-q modes."""
-        self._check()
         return self._ratio
 
-    @property
+    @computed_property
     def anisotropy(self) -> float:
         """a ∈ [−1, 1], the S-weighted mean of (q_y² − q_x²)/|q|² over 0 < |q| ≤ 2π/λ_min."""
-        self._check()
         return self._anis
 
-    @property
+    @computed_property
     def s_y(self) -> np.ndarray:
         """S(0, 2πk/L_y) for the low-q k = 1.. ."""
-        self._check()
         return self._sy
 
-    @property
+    @computed_property
     def s_x(self) -> np.ndarray:
         """S(2πk/L_x, 0) for the low-q k = 1.. ."""
-        self._check()
         return self._sx
 
-    @property
+    @computed_property
     def peak_qy(self) -> float:
         """q_y of the largest low-q S(0, q_y): the stripes' wavelength is 2π/peak_qy."""
-        self._check()
         return self._peak_y

@@ -7,7 +7,7 @@ Fixtures (request them by name; no test module imports from this file):
 * ``sim_factory(x, v, species_index, scene, w=None, image=None, sort=True)`` -> a Simulation of
   particles given in id order (positions inside the box), its state in the scene's precision;
 * ``run_file_factory(path, positions, ...)`` -> a run file written by the real writer
-  (``taichi_gran.storage.RunWriter``) with prescribed unwrapped positions: synthetic
+  (``taichi_gran.runfile.RunWriter``) with prescribed unwrapped positions: synthetic
   trajectories with known answers for the analysis, plot and render tests;
 * ``taichi_options`` (session): the ``--taichi-arch``/``--taichi-fp`` choice; ``taichi_init``:
   Taichi initialised with it again (for tests that launch their own kernels); ``rng``.
@@ -24,8 +24,8 @@ GPU these run the parallel structure (``engine.structure: auto``).
 Tests that build their own scenes (``Scene.from_dict``, shipped scenes) run on the CPU in float64
 whatever the options (Taichi is re-initialised for them). ``--taichi-arch gpu`` skips every test,
 with the reason, where Taichi finds no GPU backend (probed in a subprocess first: here Taichi's
-fallback crashes the process, see ``_probe_gpu``). Tests marked ``only_on(arch=..., fp=...,
-reason=...)`` are skipped when the options differ: those pinned to the CPU structures or to float64
+fallback crashes the process, see ``taichi_gran._taichi.gpu_backend``). Tests marked
+``only_on(arch=..., fp=..., reason=...)`` are skipped when the options differ: those pinned to the CPU structures or to float64
 (bit-identity against the LAMMPS references at 1e-11, the split structure, tolerances at float64
 round-off, a float32 run of its own in a subprocess).
 
@@ -37,14 +37,12 @@ Markers (``[tool.pytest.ini_options]`` in pyproject.toml registers them; ``--str
 
 The default run runs everything.
 """
-import subprocess
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from taichi_gran._taichi import ensure_init
+from taichi_gran._taichi import ensure_init, gpu_backend
 
 ARCHS = ("cpu", "gpu")
 PRECISIONS = ("float64", "float32")
@@ -97,37 +95,6 @@ class TaichiOptions:
         ensure_init(self.arch, self.fp)
 
 
-_GPU_PROBE = """
-import sys
-import taichi as ti
-from taichi_gran._taichi import ensure_init
-ensure_init("gpu", sys.argv[1])
-print("arch=" + ti.lang.impl.current_cfg().arch.name)
-"""
-
-
-def _probe_gpu(fp: str) -> tuple:
-    """(the GPU backend Taichi finds for ``arch=gpu``, e.g. 'cuda', or None; why not).
-
-    In a subprocess: where no GPU backend works, Taichi either falls back to the CPU silently or,
-    on machines without a display, crashes in its OpenGL probe (a segmentation fault), which must
-    not take the test session with it.
-    """
-    try:
-        p = subprocess.run([sys.executable, "-c", _GPU_PROBE, fp], capture_output=True, text=True, timeout=300)
-    except subprocess.TimeoutExpired:
-        return None, "Taichi's GPU probe did not finish in 300 s"
-    arch = next((ln[5:] for ln in p.stdout.splitlines() if ln.startswith("arch=")), None)
-    if p.returncode < 0:
-        return None, f"no GPU backend: Taichi's GPU probe crashed (signal {-p.returncode})"
-    if p.returncode != 0 or arch is None:
-        last = (p.stderr.strip().splitlines() or [""])[-1]
-        return None, f"no GPU backend: Taichi's GPU probe failed (exit status {p.returncode}: {last})"
-    if arch in ("x64", "arm64", "cpu"):
-        return None, f"Taichi found no GPU backend (arch=gpu fell back to {arch})"
-    return arch, ""
-
-
 @pytest.fixture(scope="session")
 def taichi_options(request):
     """The session's Taichi configuration (``--taichi-arch``, ``--taichi-fp``)."""
@@ -141,7 +108,7 @@ def taichi_session(taichi_options):
     With ``--taichi-arch gpu`` and no GPU backend, every test is skipped with the reason.
     """
     if taichi_options.arch == "gpu":
-        found, why = _probe_gpu(taichi_options.fp)
+        found, why = gpu_backend(taichi_options.fp)
         if found is None:
             pytest.skip(f"--taichi-arch gpu: {why}")
     taichi_options.init()
@@ -222,7 +189,7 @@ def sim_factory():
 @pytest.fixture
 def run_file_factory():
     """``make(path, positions, ...)``: a run file with prescribed frames, written by
-    :class:`taichi_gran.storage.RunWriter` (the engine's writer: its layout, records, checksums).
+    :class:`taichi_gran.runfile.RunWriter` (the engine's writer: its layout, records, checksums).
 
     Args of ``make``:
         path: the new file.
@@ -243,7 +210,7 @@ def run_file_factory():
     """
     from taichi_gran import Scene
     from taichi_gran.state import State, sphere_mass
-    from taichi_gran.storage import RunWriter
+    from taichi_gran.runfile import RunWriter
 
     def make(path, positions, radius=0.5, box=(20.0, 20.0), species=None, velocities=None,
              angular_velocities=None, species_names=("small", "big"), driven=(1, 0), tracers=None,

@@ -2,6 +2,7 @@
 under the skin and the history-table capacity, LAMMPS agreement, and failure handling."""
 import json
 import math
+import warnings
 from pathlib import Path
 
 import h5py
@@ -288,6 +289,11 @@ def test_split_structure_is_deterministic_records_tracers_and_never_hangs(tmp_pa
     assert sim.structure == "serial"
     with h5py.File(tmp_path / "fallback.h5") as h:
         assert np.array_equal(h["particles/all/position/value"][...], xs)
+    sim.reorder(np.arange(sim.state.n)[::-1].copy())  # a re-sort builds a new engine: it stays serial
+    assert sim.structure == "serial"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no second timeout, no second warning
+        sim.advance(100)
 
 
 @pytest.mark.slow

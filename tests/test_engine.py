@@ -43,10 +43,12 @@ def test_buffers_provide_every_kernel_parameter_by_name(structure):
         assert tuple(kw) == parameter_names(kernel)
 
 
-def test_a_parameter_nothing_provides_is_named():
+def test_a_parameter_nothing_provides_or_a_value_nothing_takes_is_named():
     sim = Simulation(small_scene())
     with pytest.raises(TypeError, match="kernel advance: no buffer provides parameter 'nsteps'"):
         sim.engine.buffers.kwargs_for(advance, step0=0, terms=None, tracer_ids=None, tracer_buf=None)
+    with pytest.raises(TypeError, match="kernel advance has no parameter 'n_steps'"):
+        sim.engine.buffers.kwargs_for(advance, step0=0, n_steps=1, terms=None, tracer_ids=None, tracer_buf=None)
 
 
 def _digest(sim):
@@ -56,7 +58,7 @@ def _digest(sim):
     return h.hexdigest()
 
 
-@pytest.mark.parametrize("structure", ["serial", "parallel"])
+@pytest.mark.parametrize("structure", ["parallel"])  # the GPU structure (serial's mirror code is the same)
 def test_device_mirrors_give_the_same_bits(structure):
     """The GPU path (persistent device mirrors, copies at launch boundaries) run on the CPU: the same
     state bits and tracer samples as passing the NumPy arrays, across a table growth and a resort."""
@@ -74,6 +76,7 @@ def test_device_mirrors_give_the_same_bits(structure):
             samples.append(buf)
             if k == 1:
                 sim.resort()
+                assert sim.engine.buffers.on_device is on_device  # a re-sort keeps the arrays' home
         runs.append((_digest(sim), np.concatenate(samples), sim.rebuilds))
         assert sim.state.capacity > 2
     assert runs[0][0] == runs[1][0]
@@ -101,3 +104,16 @@ def test_split_threads_merge_as_the_serial_order_would_report():
     assert (status.steps, status.error, status.error_particle) == (40, Err.OVERLAP, 90)
     stats[N_SLOTS + ST_ERROR] = int(Err.NONE)
     assert Status.merge_threads(stats, 3).error_particle == 2
+
+
+def test_a_gpu_scene_where_no_gpu_works_is_a_clear_error_not_a_crash():
+    """Taichi falls back to the CPU silently, or crashes in its OpenGL probe where there is no display:
+    the arch is probed in a subprocess first, and the scene is refused with the reason."""
+    from taichi_gran import SceneError
+    from taichi_gran._taichi import gpu_backend
+
+    if gpu_backend("float64")[0] is not None:
+        pytest.skip("this machine has a GPU backend")
+    with pytest.raises(SceneError, match=r"engine.arch = 'gpu': Taichi"):
+        Simulation(small_scene(engine={"arch": "gpu", "structure": "auto"}))
+    Simulation(small_scene()).advance(10)  # the CPU session is intact

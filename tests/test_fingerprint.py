@@ -26,9 +26,9 @@ def _script():
     return module
 
 
-# the suite runs these; the script covers all 15 (μ = 0 and the Euler integrators on every structure)
-CASES = ["viscous_mu1/serial", "viscous_mu1/split", "viscous_mu1/parallel", "surface/serial", "surface/parallel",
-         "viscous_mu1_euler/serial"]
+# the suite runs these (each structure once, and the plate); the script covers all 15 (μ = 0, the Euler
+# integrators and the surface system on every structure), which compiles 11 more kernel variants
+CASES = ["viscous_mu1/serial", "viscous_mu1/split", "viscous_mu1/parallel", "surface/serial"]
 
 
 @pytest.mark.only_on(arch="cpu", fp="float64", reason="the fingerprints are of cpu/float64 runs")

@@ -23,7 +23,7 @@ from taichi_gran.analysis import AnalysisError, read_run
 from taichi_gran.cli import main
 from taichi_gran.scene import SECTIONS, SceneError, _pos, load_yaml
 from taichi_gran.simulation import SimulationError
-from taichi_gran.storage import RunFileError, RunWriteError, read_frame
+from taichi_gran.runfile import RunFileError, RunWriteError, read_frame
 
 DATA = Path(__file__).parent / "data"
 #: 100 steps per cycle: a cycle of 100 disks takes milliseconds

@@ -9,8 +9,8 @@ import yaml
 
 from taichi_gran import Scene, Simulation
 from taichi_gran._taichi import available_cpus
-from taichi_gran import storage
-from taichi_gran.storage import read_frame
+from taichi_gran import runfile
+from taichi_gran.runfile import read_frame
 
 SMALL = {"name": "small", "system": {"n": 120, "phi": 0.80, "seed": 3},
          "contact": {"mu": 1.0}, "output": {"cycles": 3, "tracers": [0, 7]}}
@@ -79,7 +79,7 @@ def test_h5md_header_units_box_and_compression(tmp_path, monkeypatch):
         assert h["particles/all/position/value"].chunks == (1, 120, 2)  # one chunk per frame
         assert h["particles/tracers/position/value"].chunks == (1000, 2, 2)  # one per frame interval
     monkeypatch.delenv("TAICHI_GRAN_AUTHOR")
-    assert storage.author_name() not in ("", "taichi_gran user")
+    assert runfile.author_name() not in ("", "taichi_gran user")
 
 
 def test_frames_and_compressed_tracers_round_trip_exactly(tmp_path):
@@ -158,7 +158,7 @@ def test_start_from_stored_frame_and_refuse_overwrite(tmp_path):
     sim = Simulation(scene)
     np.testing.assert_allclose(sim.state.unwrapped_positions(), last["position"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(sim.state.velocities(), last["velocity"])
-    from taichi_gran.storage import RunFileError
+    from taichi_gran.runfile import RunFileError
 
     with pytest.raises(RunFileError, match="exists already"):
         sim.run(cycles=1, out=first)

@@ -17,11 +17,24 @@ from ..errors import AnalysisError
 class Compute:
     """Base of the analysis classes: :func:`computed_property` results need a ``compute()`` first.
 
-    A subclass's ``compute`` ends with ``self._called_compute = True`` once every result is set
-    (a compute that raises leaves the results of an earlier one readable).
+    A subclass's ``compute`` is wrapped (``__init_subclass__``, as freud's ``_Compute`` marks its
+    computes) so that the results count as computed once it returns; a compute that raises leaves
+    the results of an earlier one readable.
     """
 
     _called_compute = False
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        compute = cls.__dict__.get("compute")
+        if compute is not None:
+            @functools.wraps(compute)
+            def marked(self, *args, **kw):
+                result = compute(self, *args, **kw)
+                self._called_compute = True
+                return result
+
+            cls.compute = marked
 
 
 def computed_property(getter: Callable[[Any], Any]) -> property:

@@ -34,9 +34,11 @@ def structure_of(scene: Scene) -> str:
     return "serial" if scene["engine"]["arch"] == "cpu" else "parallel"
 
 
-def make_engine(scene: Scene, state: State, tracer_ids: np.ndarray, structure: str | None = None) -> Engine:
-    """Engine: the engine of ``structure`` (default: :func:`structure_of` the scene) for ``state``."""
-    return ENGINES[structure or structure_of(scene)](scene, state, tracer_ids)
+def make_engine(scene: Scene, state: State, tracer_ids: np.ndarray, structure: str | None = None,
+                on_device: bool | None = None) -> Engine:
+    """Engine: the engine of ``structure`` (default: :func:`structure_of` the scene) for ``state``
+    (``on_device``: keep device mirrors; default: on a GPU arch)."""
+    return ENGINES[structure or structure_of(scene)](scene, state, tracer_ids, on_device=on_device)
 
 
 __all__ = ["Engine", "SerialEngine", "SplitEngine", "ParallelEngine", "Status", "Err", "Terms", "make_engine",

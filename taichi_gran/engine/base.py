@@ -17,6 +17,11 @@ from .model import ModelArrays
 from .status import Status, reset_stats
 
 
+class LaunchAborted(Exception):
+    """A launch gave up before its end (the split structure's barrier timed out); :meth:`Engine.advance`
+    has restored the chunk's starting state."""
+
+
 class Engine:
     """Base of the serial, split and parallel structures.
 
@@ -65,11 +70,18 @@ class Engine:
 
         ``tracer_buf`` (nsteps, T, 4) receives unwrapped x, y, v_x, v_y of the tracers every step.
         The state's step counter is not advanced here (the caller adds ``status.steps``).
+
+        Raises:
+            LaunchAborted: the structure gave up; the state is the chunk's starting state.
         """
         st = self.state
         while True:
             snap = st.snapshot()
-            status = self._launch(int(nsteps), tracer_buf)
+            try:
+                status = self._launch(int(nsteps), tracer_buf)
+            except LaunchAborted:
+                st.restore(snap)
+                raise
             if not status.did_buffer_overflow:
                 return status
             st.restore(snap)

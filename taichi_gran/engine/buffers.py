@@ -1,15 +1,19 @@
 """The owner of every array the step kernels read besides the State: scratch, coefficients, mirrors.
 
 :class:`Buffers` allocates the engine's scratch once (and again only when the contact table
-grows), holds the model's coefficient arrays, and fills a kernel's arguments *by name*:
+grows), holds the model's coefficient arrays, and chooses a kernel's arguments *by name*:
 :meth:`Buffers.kwargs_for` reads the kernel's parameter names (``inspect.signature``) and takes
 each from the State (``x``, ``nb_hist``, …), the model, the scratch, or the per-launch values
-the caller passes (``step0``, ``nsteps``, ``terms``, …). A name nothing provides is an error
-before the launch; Taichi itself refuses a missing or unknown keyword.
+the caller passes (``step0``, ``nsteps``, ``terms``, …). A parameter nothing provides, or a
+per-launch value no parameter takes, is a ``TypeError`` before the launch. The chosen arguments
+are then handed over in the kernel's own parameter order (:meth:`launch`): Taichi 1.7 matches
+keywords pairwise on every call, which costs ~100 µs per launch at ~40 parameters.
 
-On the CPU the kernels get the NumPy arrays themselves (no copies). On a GPU every array gets a
-device mirror that lives as long as the engine: constants and scratch are copied in once, and at
-each launch only the state and the stats go in and come back (``sync_in``/``sync_out``).
+On the CPU the kernels get the NumPy arrays themselves (no copies). With device mirrors (a GPU)
+every array gets a device copy that lives as long as the engine: constants and scratch are copied
+in once, and around each launch only what a launch changes — the state arrays, m_eff and the stats
+(:data:`SYNCED_EACH_LAUNCH`) — goes in and comes back (``sync_in``/``sync_out``). The host may
+change the state between launches (a restore, a checkpoint read, a user), so it is always copied in.
 """
 from __future__ import annotations
 
@@ -24,12 +28,12 @@ from .model import ModelArrays
 from .neighbours import grid_shape
 from .status import fresh_stats
 
-#: kernel parameter name → State attribute (flattened); the names of the views' members
+#: kernel parameter name → the State attribute it is (flattened)
 STATE_ARRAYS = {"x": "x", "image": "image", "x_ref": "x_ref", "v": "v", "w": "w", "f": "f", "tq": "tq",
                 "radius": "radius", "mass": "mass", "nb_count": "nb_count", "nb_partner": "nb_j",
                 "nb_hist": "nb_hist"}
-#: the arrays a launch changes (copied to and from a GPU around each launch)
-DYNAMIC = ("x", "image", "x_ref", "v", "w", "f", "tq", "nb_count", "nb_partner", "nb_hist", "plate_hist",
+#: the arrays a launch changes: copied to and from the device mirrors around each launch
+SYNCED_EACH_LAUNCH = ("x", "image", "x_ref", "v", "w", "f", "tq", "nb_count", "nb_partner", "nb_hist", "plate_hist",
            "nb_meff", "stats")
 
 _parameter_names: dict = {}
@@ -113,6 +117,8 @@ class Buffers:
     def _host(self) -> dict:
         st = self.state
         arrays = {k: getattr(st, a).reshape(-1) for k, a in STATE_ARRAYS.items()}
+        assert all(np.shares_memory(arrays[k], getattr(st, a)) for k, a in STATE_ARRAYS.items()), \
+            "the State's arrays must be C-contiguous (the kernels write into them)"
         arrays["plate_hist"] = st.plate_hist.reshape(-1) if self._plate else np.zeros(2, st.dtype)
         arrays.update(self.owned)
         return arrays
@@ -121,13 +127,17 @@ class Buffers:
         """dict: ``kernel``'s arguments by name (device mirrors on a GPU), ``per_launch`` first.
 
         Raises:
-            TypeError: a parameter that nothing provides.
+            TypeError: a parameter that nothing provides, or a ``per_launch`` name no parameter has.
         """
+        names = parameter_names(kernel)
+        unused = sorted(set(per_launch) - set(names))
+        if unused:
+            raise TypeError(f"kernel {kernel.__name__} has no parameter {unused[0]!r}")
         source = self._host() if not self.on_device else self._device()
         source.update(self.scalars, capacity=self.state.capacity)
         source.update(per_launch)
         try:
-            return {k: source[k] for k in parameter_names(kernel)}
+            return {k: source[k] for k in names}
         except KeyError as e:
             raise TypeError(f"kernel {kernel.__name__}: no buffer provides parameter {e.args[0]!r}") from None
 
@@ -154,12 +164,14 @@ class Buffers:
                 d.from_numpy(a)
         return dict(self._mirror)
 
-    def device_array(self, a: np.ndarray):
+    def device_array(self, name: str, a: np.ndarray):
         """A per-launch array (tracer ids, tracer samples) as the kernels take it: ``a`` itself on the
-        CPU, a fresh device copy on a GPU (:meth:`copy_back` returns its content)."""
+        CPU, its device mirror ``name`` with ``a`` copied in otherwise (:meth:`copy_back` returns it)."""
         if not self.on_device:
             return a
-        d = ti.ndarray(dtype=_ti_dtype(a), shape=a.shape)
+        d = self._mirror.get(name)
+        if d is None or d.shape != a.shape:
+            d = self._mirror[name] = ti.ndarray(dtype=_ti_dtype(a), shape=a.shape)
         d.from_numpy(a)
         return d
 
@@ -174,7 +186,7 @@ class Buffers:
         if self.on_device:
             host = self._host()
             self._device()
-            for k in DYNAMIC + extra:
+            for k in SYNCED_EACH_LAUNCH + extra:
                 if k in host:
                     self._mirror[k].from_numpy(host[k])
 
@@ -182,6 +194,6 @@ class Buffers:
         """Copy the dynamic arrays (and ``extra`` ones) back to the host after a launch."""
         if self.on_device:
             host = self._host()
-            for k in DYNAMIC + extra:
-                if k in host:
-                    host[k][...] = self._mirror[k].to_numpy()
+            for k in SYNCED_EACH_LAUNCH + extra:
+                if k in host:  # (the host arrays are contiguous: host[k] is a view of the State's)
+                    np.copyto(host[k], self._mirror[k].to_numpy().reshape(host[k].shape))

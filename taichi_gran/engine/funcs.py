@@ -64,7 +64,7 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
     """
     lx, ly = box_lengths(m)
     kn, kt, gn, gt, mu, dt = contact_law(m)
-    law = ti.static(ContactLaw(kn, kt, gn, gt, mu, dt))
+    law = ti.static(ContactLaw(kn=kn, kt=kt, gamma_n=gn, gamma_t=gt, mu=mu, dt=dt))
     max_ovl = max_overlap(m)
     cap = nl.capacity
     start = lo * cap

@@ -69,15 +69,16 @@ class ModelArrays:
             params=p, dt=dt, F0=float(scene["drive"]["F0"]), omega=float(scene["drive"]["omega"]),
             Fc=float(scene["drive"]["Fc"]))
 
-    def terms(self, scene: Scene, tracers: bool = False) -> Terms:
-        """Terms: the force terms this model uses (the others are compiled out)."""
+    def terms(self, scene: Scene) -> Terms:
+        """Terms: the force terms this model uses (the others are compiled out); tracers off (a launch
+        that records them sets ``tracers``)."""
         c = scene["contact"]
         return Terms(
             friction=0 if c["mu"] == 0 else (2 if c["gamma_t"] > 0 else 1),
             drag=int(bool(np.any(self.drag > 0))),
             drive=int((self.F0 != 0 or self.Fc != 0) and bool(np.any(self.driven))),
             plate=int(bool(np.any(self.plate_on))),
-            tracers=int(tracers),
+            tracers=0,
             integrator=INTEGRATORS[scene["integration"]["integrator"]])
 
     @property

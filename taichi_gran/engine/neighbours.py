@@ -70,15 +70,71 @@ def bin_particle(i, p: ti.template(), grid: ti.template(), lx, ly, atomic: ti.te
 
 
 @ti.func
-def _consider(i, j, xi: vec2, ri, skin, cnt, p: ti.template(), nl: ti.template(), lx, ly) -> ti.i32:
-    """Append partner j to owner i's new list if j > i and |x_i − x_j| ≤ R_i + R_j + skin; returns
-    the new count. Branch-free: j is always written at the next free slot (the last one once the
-    list is full: an overflowing build is discarded), and the count advances only if it belongs."""
+def _consider(i, j, xi: vec2, ri, skin, cnt, p: ti.template(), nl: ti.template(), lx, ly,
+              full: ti.template()) -> ti.i32:
+    """Partner j of owner i if |x_i − x_j| ≤ R_i + R_j + skin (and, in a half list, j > i); returns
+    the new count of i's new list.
+
+    Half list: branch-free — j is always written at the next free slot (the last one once the
+    list is full: an overflowing build is discarded), and the count advances only if it belongs.
+    Full list (``full``, the parallel structure): every j ≠ i, inserted sorted by partner, because
+    the atomic binning leaves the order within a cell arbitrary and the sums must not depend on it.
+    """
     cap = nl.capacity
     d = min_image(xi - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
     cut = ri + p.radius[j] + skin  # LAMMPS's order of the sum (the same list at the cutoff)
-    nl.new_partner[i * cap + ti.min(cnt, cap - 1)] = j
-    return cnt + (ti.cast(j > i, ti.i32) & ti.cast(d.dot(d) <= cut * cut, ti.i32))
+    new_cnt = cnt
+    if ti.static(full):
+        if j != i and d.dot(d) <= cut * cut:
+            if cnt < cap:
+                _insert_sorted(i, j, cnt, nl)
+            new_cnt = cnt + 1
+    else:
+        nl.new_partner[i * cap + ti.min(cnt, cap - 1)] = j
+        new_cnt = cnt + (ti.cast(j > i, ti.i32) & ti.cast(d.dot(d) <= cut * cut, ti.i32))
+    return new_cnt
+
+
+@ti.func
+def _insert_sorted(i, j, cnt, nl: ti.template()):
+    """Insert partner j into owner i's new list of ``cnt`` entries, keeping it sorted by partner."""
+    cap = nl.capacity
+    q = cnt
+    while q > 0 and nl.new_partner[i * cap + q - 1] > j:
+        nl.new_partner[i * cap + q] = nl.new_partner[i * cap + q - 1]
+        q -= 1
+    nl.new_partner[i * cap + q] = j
+
+
+@ti.func
+def find_partners(i, p: ti.template(), nl: ti.template(), grid: ti.template(), lx, ly, skin,
+                  full: ti.template()) -> ti.i32:
+    """Owner i's new list from the 3×3 block of cells around it (fewer when a side has < 3 cells);
+    returns its length (which may exceed the capacity: the build then reports an overflow).
+
+    Away from the x edges the three cells of a row are consecutive in the sorted items: one range,
+    not three. ``full``: a full list (:func:`_consider`).
+    """
+    ncx, ncy = grid.ncx, grid.ncy
+    ci = grid.cell_of[i]
+    cx = ci % ncx
+    cy = ci // ncx
+    cnt = 0
+    xi = vec2(p.x[2 * i], p.x[2 * i + 1])
+    ri = p.radius[i]
+    for oy in range(ti.min(3, ncy)):
+        ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
+        if ncx >= 3 and cx >= 1 and cx <= ncx - 2:
+            row = ny * ncx + cx - 1
+            for q in range(grid.start[row], grid.start[row + 3]):
+                cnt = _consider(i, grid.items[q], xi, ri, skin, cnt, p, nl, lx, ly, full)
+        else:
+            for ox in range(ti.min(3, ncx)):
+                nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
+                c = ny * ncx + nx
+                for q in range(grid.start[c], grid.start[c + 1]):
+                    cnt = _consider(i, grid.items[q], xi, ri, skin, cnt, p, nl, lx, ly, full)
+    return cnt
 
 
 @ti.func
@@ -137,30 +193,10 @@ def build_half_list(p: ti.template(), nl: ti.template(), grid: ti.template(), lx
         c = grid.cell_of[i]
         grid.items[grid.cursor[c]] = i
         grid.cursor[c] = grid.cursor[c] + 1
-    # Neighbour search over the 3×3 block of cells (fewer when a side has < 3 cells). Away from
-    # the x edges the three cells of a row are consecutive in the sorted items: one range, not three.
+    # Neighbour search (the new list of each owner)
     needed = 0
-    spanx = ti.min(3, ncx)
-    spany = ti.min(3, ncy)
     for i in range(n):
-        ci = grid.cell_of[i]
-        cx = ci % ncx
-        cy = ci // ncx
-        cnt = 0
-        xi = vec2(p.x[2 * i], p.x[2 * i + 1])
-        ri = p.radius[i]
-        for oy in range(spany):
-            ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
-            if ncx >= 3 and cx >= 1 and cx <= ncx - 2:
-                row = ny * ncx + cx - 1
-                for q in range(grid.start[row], grid.start[row + 3]):
-                    cnt = _consider(i, grid.items[q], xi, ri, skin, cnt, p, nl, lx, ly)
-            else:
-                for ox in range(spanx):
-                    nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
-                    c = ny * ncx + nx
-                    for q in range(grid.start[c], grid.start[c + 1]):
-                        cnt = _consider(i, grid.items[q], xi, ri, skin, cnt, p, nl, lx, ly)
+        cnt = find_partners(i, p, nl, grid, lx, ly, skin, False)
         for k in range(ti.min(cnt, cap)):
             nl.new_hist[2 * (i * cap + k)] = 0.0
             nl.new_hist[2 * (i * cap + k) + 1] = 0.0

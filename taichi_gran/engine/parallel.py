@@ -23,7 +23,7 @@ from .buffers import parameter_names
 from .contacts import ContactLaw, pair_force
 from .funcs import external_force_on, kick_drift, second_kick, store_tracers
 from .model import box_lengths, contact_law, drive_force, max_overlap, skin, step_limits
-from .neighbours import bin_particle, carry_history, commit_list, min_image, wrap_particle
+from .neighbours import bin_particle, carry_history, commit_list, find_partners, min_image, wrap_particle
 from .status import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, ST_ERR_PARTICLE, ST_ERR_STEP,
                      ST_ERROR, ST_NEEDED, ST_REBUILD_PENDING, ST_REBUILDS, ST_STEPS, Status, reset_stats)
 from .views import Grid, Model, NeighbourList, Particles, Tracers
@@ -34,22 +34,14 @@ nd = ti.types.ndarray()
 
 @ti.func
 def _fail(stats: ti.template(), code, step, i):
-    """Record an error from a parallel loop: the largest code, the earliest step, the lowest particle."""
+    """Record an error from a parallel loop: the largest code, the earliest step, the lowest particle.
+
+    Three independent atomics (threads fail in any order): where two particles fail in the same step
+    the record may pair one's code with the other's index; the step is always the first failing one.
+    """
     ti.atomic_max(stats[ST_ERROR], code)
     ti.atomic_min(stats[ST_ERR_STEP], step)
     ti.atomic_min(stats[ST_ERR_PARTICLE], i)
-
-
-@ti.func
-def insert_sorted(i, j, cnt, nl: ti.template()):
-    """Insert partner j into owner i's new full list, keeping it sorted by partner (the cell order of
-    the atomic binning is arbitrary; the sorted list makes the force sums deterministic)."""
-    cap = nl.capacity
-    q = cnt
-    while q > 0 and nl.new_partner[i * cap + q - 1] > j:
-        nl.new_partner[i * cap + q] = nl.new_partner[i * cap + q - 1]
-        q -= 1
-    nl.new_partner[i * cap + q] = j
 
 
 @ti.kernel
@@ -61,10 +53,13 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                   cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, ncx: ti.i32, ncy: ti.i32,
                   stats: nd, step: ti.i64, setup: ti.template(), terms: ti.template()):
     """One step ending at ``step`` (or, with ``setup`` = 1, LAMMPS's setup force evaluation at ``step``)."""
-    p = ti.static(Particles(x, image, x_ref, v, w, f, tq, radius, mass, plate_hist))
-    m = ti.static(Model(half_dt_over_m, half_dt_over_I, drag, driven, plate_on, params, dt64, F0, omega, Fc))
-    nl = ti.static(NeighbourList(nb_count, nb_partner, nb_hist, None, new_count, new_partner, new_hist, capacity))
-    grid = ti.static(Grid(cell_start, cell_cursor, cell_items, cell_of, ncx, ncy))
+    p = ti.static(Particles(x=x, image=image, x_ref=x_ref, v=v, w=w, f=f, tq=tq, radius=radius, mass=mass,
+                             plate_hist=plate_hist))
+    m = ti.static(Model(half_dt_over_m=half_dt_over_m, half_dt_over_I=half_dt_over_I, drag=drag, driven=driven,
+                         plate_on=plate_on, params=params, dt64=dt64, F0=F0, omega=omega, Fc=Fc))
+    nl = ti.static(NeighbourList(count=nb_count, partner=nb_partner, hist=nb_hist, meff=None, new_count=new_count,
+                                  new_partner=new_partner, new_hist=new_hist, capacity=capacity))
+    grid = ti.static(Grid(start=cell_start, cursor=cell_cursor, items=cell_items, cell_of=cell_of, ncx=ncx, ncy=ncy))
     # (kernel-scope scalars live in global temporaries between the parallel loops: as few as possible,
     # the rest is read where it is used; measured ~5 % of a step at N = 2,500 on the CPU)
     n = radius.shape[0]
@@ -94,28 +89,11 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 cell_cursor[c] = cell_start[c]
     for i in range(n):
         if stats[ST_REBUILD_PENDING] and stats[ST_ERROR] == ERR_NONE:
-            cell_items[ti.atomic_add(cell_cursor[cell_of[i]], 1)] = i  # order in a cell is arbitrary...
+            # (the order within a cell is arbitrary: find_partners sorts each full list by partner)
+            cell_items[ti.atomic_add(cell_cursor[cell_of[i]], 1)] = i
     for i in range(n):
         if stats[ST_REBUILD_PENDING] and stats[ST_ERROR] == ERR_NONE:
-            ci = cell_of[i]
-            cx = ci % ncx
-            cy = ci // ncx
-            cnt = 0
-            xi = vec2(x[2 * i], x[2 * i + 1])
-            for oy in range(ti.min(3, ncy)):
-                ny = oy if ncy < 3 else (cy + oy - 1 + ncy) % ncy
-                for ox in range(ti.min(3, ncx)):
-                    nx = ox if ncx < 3 else (cx + ox - 1 + ncx) % ncx
-                    c = ny * ncx + nx
-                    for q in range(cell_start[c], cell_start[c + 1]):
-                        j = cell_items[q]
-                        if j != i:
-                            d = min_image(xi - vec2(x[2 * j], x[2 * j + 1]), lx, ly)
-                            cut = radius[i] + radius[j] + skin(m)
-                            if d.dot(d) <= cut * cut:
-                                if cnt < capacity:
-                                    insert_sorted(i, j, cnt, nl)  # ...so the list is sorted by partner
-                                cnt += 1
+            cnt = find_partners(i, p, nl, grid, lx, ly, skin(m), True)
             new_count[i] = cnt
             if cnt > capacity:
                 ti.atomic_max(stats[ST_NEEDED], cnt)
@@ -142,7 +120,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             fi = vec2(0.0, 0.0)
             ti_acc = 0.0 * ri
             kn, kt, gn, gt, mu, dt_law = contact_law(m)
-            law = ti.static(ContactLaw(kn, kt, gn, gt, mu, dt_law))
+            law = ti.static(ContactLaw(kn=kn, kt=kt, gamma_n=gn, gamma_t=gt, mu=mu, dt=dt_law))
             for k in range(nb_count[i]):
                 e = i * capacity + k
                 j = nb_partner[e]
@@ -187,9 +165,11 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
 @ti.kernel
 def record_tracers(x: nd, image: nd, v: nd, params: nd, tracer_ids: nd, tracer_buf: nd, s: ti.i32):
     """Store the tracers of step ``s`` of the chunk (one small launch per step)."""
-    p = ti.static(Particles(x, image, None, v, None, None, None, None, None, None))
-    m = ti.static(Model(None, None, None, None, None, params, None, None, None, None))
-    store_tracers(p, m, ti.static(Tracers(tracer_ids, tracer_buf)), s, 0, x.shape[0] // 2)
+    p = ti.static(Particles(x=x, image=image, x_ref=None, v=v, w=None, f=None, tq=None, radius=None, mass=None,
+                             plate_hist=None))
+    m = ti.static(Model(half_dt_over_m=None, half_dt_over_I=None, drag=None, driven=None, plate_on=None,
+                         params=params, dt64=None, F0=None, omega=None, Fc=None))
+    store_tracers(p, m, ti.static(Tracers(ids=tracer_ids, buf=tracer_buf)), s, 0, x.shape[0] // 2)
 
 
 class ParallelEngine(Engine):
@@ -210,8 +190,9 @@ class ParallelEngine(Engine):
         args = b.args_for(step_parallel, step=0, setup=0, terms=self.terms)
         at_step = parameter_names(step_parallel).index("step")
         if tracer_buf is not None:
-            dev_buf = b.device_array(buf)
-            tracer_args = b.args_for(record_tracers, tracer_ids=b.device_array(ids), tracer_buf=dev_buf, s=0)
+            dev_buf = b.device_array("tracer_buf", buf)
+            tracer_args = b.args_for(record_tracers, tracer_ids=b.device_array("tracer_ids", ids), tracer_buf=dev_buf,
+                                     s=0)
             at_sample = parameter_names(record_tracers).index("s")
         for s in range(nsteps):
             args[at_step] = self.state.step + s + 1

@@ -34,11 +34,15 @@ def setup_forces(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radiu
                  candidates: nd, x_at_gather: nd, touching: nd, touching_del: nd,
                  stats: nd, step0: ti.i64, terms: ti.template()):
     """LAMMPS ``Verlet::setup``: build the list and compute forces at (x_n, v_n), no history increment."""
-    p = ti.static(Particles(x, image, x_ref, v, w, f, tq, radius, mass, plate_hist))
-    m = ti.static(Model(half_dt_over_m, half_dt_over_I, drag, driven, plate_on, params, dt64, F0, omega, Fc))
-    nl = ti.static(NeighbourList(nb_count, nb_partner, nb_hist, nb_meff, new_count, new_partner, new_hist, capacity))
-    grid = ti.static(Grid(cell_start, cell_cursor, cell_items, cell_of, ncx, ncy))
-    pairs = ti.static(PairScratch(candidates, x_at_gather, touching, touching_del))
+    p = ti.static(Particles(x=x, image=image, x_ref=x_ref, v=v, w=w, f=f, tq=tq, radius=radius, mass=mass,
+                             plate_hist=plate_hist))
+    m = ti.static(Model(half_dt_over_m=half_dt_over_m, half_dt_over_I=half_dt_over_I, drag=drag, driven=driven,
+                         plate_on=plate_on, params=params, dt64=dt64, F0=F0, omega=omega, Fc=Fc))
+    nl = ti.static(NeighbourList(count=nb_count, partner=nb_partner, hist=nb_hist, meff=nb_meff, new_count=new_count,
+                                  new_partner=new_partner, new_hist=new_hist, capacity=capacity))
+    grid = ti.static(Grid(start=cell_start, cursor=cell_cursor, items=cell_items, cell_of=cell_of, ncx=ncx, ncy=ncy))
+    pairs = ti.static(PairScratch(candidates=candidates, x_at_gather=x_at_gather, touching=touching,
+                                   touching_del=touching_del))
     n = radius.shape[0]
     ti.loop_config(serialize=True)
     for _ in range(1):
@@ -68,15 +72,19 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
     ``half_dt_over_m`` = ½Δt/m and ``half_dt_over_I`` = (½Δt/0.4)/(R² m) are precomputed exactly
     as LAMMPS forms ``dtfm`` and ``dtirotate``; ``terms.integrator`` selects the integrator.
     """
-    p = ti.static(Particles(x, image, x_ref, v, w, f, tq, radius, mass, plate_hist))
-    m = ti.static(Model(half_dt_over_m, half_dt_over_I, drag, driven, plate_on, params, dt64, F0, omega, Fc))
-    nl = ti.static(NeighbourList(nb_count, nb_partner, nb_hist, nb_meff, new_count, new_partner, new_hist, capacity))
-    grid = ti.static(Grid(cell_start, cell_cursor, cell_items, cell_of, ncx, ncy))
-    pairs = ti.static(PairScratch(candidates, x_at_gather, touching, touching_del))
-    tr = ti.static(Tracers(tracer_ids, tracer_buf))
+    p = ti.static(Particles(x=x, image=image, x_ref=x_ref, v=v, w=w, f=f, tq=tq, radius=radius, mass=mass,
+                             plate_hist=plate_hist))
+    m = ti.static(Model(half_dt_over_m=half_dt_over_m, half_dt_over_I=half_dt_over_I, drag=drag, driven=driven,
+                         plate_on=plate_on, params=params, dt64=dt64, F0=F0, omega=omega, Fc=Fc))
+    nl = ti.static(NeighbourList(count=nb_count, partner=nb_partner, hist=nb_hist, meff=nb_meff, new_count=new_count,
+                                  new_partner=new_partner, new_hist=new_hist, capacity=capacity))
+    grid = ti.static(Grid(start=cell_start, cursor=cell_cursor, items=cell_items, cell_of=cell_of, ncx=ncx, ncy=ncy))
+    pairs = ti.static(PairScratch(candidates=candidates, x_at_gather=x_at_gather, touching=touching,
+                                   touching_del=touching_del))
+    tr = ti.static(Tracers(ids=tracer_ids, buf=tracer_buf))
     n = radius.shape[0]
     dt, rebuild_dr2, regather_dr2, vmax2 = step_limits(m)
-    lim = ti.static(StepLimits(dt, rebuild_dr2, regather_dr2, vmax2))
+    lim = ti.static(StepLimits(dt=dt, rebuild_dr2=rebuild_dr2, regather_dr2=regather_dr2, vmax2=vmax2))
     ti.loop_config(serialize=True)
     for _ in range(1):
         cand_end = gather(p, m, nl, pairs, 0, n)
@@ -119,7 +127,7 @@ class SerialEngine(Engine):
     def _launch(self, nsteps: int, tracer_buf: np.ndarray | None) -> Status:
         b = self.buffers
         terms, ids, buf = self.tracer_arrays(tracer_buf)
-        dev_ids, dev_buf = b.device_array(ids), b.device_array(buf)
+        dev_ids, dev_buf = b.device_array("tracer_ids", ids), b.device_array("tracer_buf", buf)
         reset_stats(b.stats)
         b.sync_in()
         b.launch(advance, step0=self.state.step, nsteps=nsteps, terms=terms, tracer_ids=dev_ids, tracer_buf=dev_buf)

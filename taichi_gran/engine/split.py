@@ -38,12 +38,12 @@ import taichi as ti
 
 from .._taichi import available_cpus
 from ..scene import SceneError
-from .base import Engine
+from .base import Engine, LaunchAborted
 from .funcs import advance_particles, gather, kick_range, pair_forces, rebuild_list, store_tracers
 from .model import box_lengths, drive_force, step_limits
 from .neighbours import min_image
 from .serial import SerialEngine
-from .status import ERR_NONE, ERR_OVERFLOW, N_SLOTS, ST_ERROR, ST_STEPS, Status, fresh_stats
+from .status import ERR_NONE, ERR_OVERFLOW, N_SLOTS, ST_ERROR, ST_STEPS, Status, fresh_stats, reset_stats
 from .views import Grid, Model, NeighbourList, PairScratch, Particles, Spill, StepLimits, Tracers
 
 vec2 = ti.math.vec2
@@ -162,17 +162,21 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     ``stats`` holds each thread's stats block at p·N_SLOTS; ``sync`` must be zero on entry.
     Arguments otherwise as :func:`taichi_gran.engine.serial.advance`.
     """
-    pv = ti.static(Particles(x, image, x_ref, v, w, f, tq, radius, mass, plate_hist))
-    m = ti.static(Model(half_dt_over_m, half_dt_over_I, drag, driven, plate_on, params, dt64, F0, omega, Fc))
-    nl = ti.static(NeighbourList(nb_count, nb_partner, nb_hist, nb_meff, new_count, new_partner, new_hist, capacity))
-    grid = ti.static(Grid(cell_start, cell_cursor, cell_items, cell_of, ncx, ncy))
-    pairs = ti.static(PairScratch(candidates, x_at_gather, touching, touching_del))
-    tr = ti.static(Tracers(tracer_ids, tracer_buf))
-    sp = ti.static(Spill(spill_f, spill_tq, spill_targets, n_spill_targets, spill_mark, bounds, sync, parts,
-                         spin_limit))
+    pv = ti.static(Particles(x=x, image=image, x_ref=x_ref, v=v, w=w, f=f, tq=tq, radius=radius, mass=mass,
+                              plate_hist=plate_hist))
+    m = ti.static(Model(half_dt_over_m=half_dt_over_m, half_dt_over_I=half_dt_over_I, drag=drag, driven=driven,
+                         plate_on=plate_on, params=params, dt64=dt64, F0=F0, omega=omega, Fc=Fc))
+    nl = ti.static(NeighbourList(count=nb_count, partner=nb_partner, hist=nb_hist, meff=nb_meff, new_count=new_count,
+                                  new_partner=new_partner, new_hist=new_hist, capacity=capacity))
+    grid = ti.static(Grid(start=cell_start, cursor=cell_cursor, items=cell_items, cell_of=cell_of, ncx=ncx, ncy=ncy))
+    pairs = ti.static(PairScratch(candidates=candidates, x_at_gather=x_at_gather, touching=touching,
+                                   touching_del=touching_del))
+    tr = ti.static(Tracers(ids=tracer_ids, buf=tracer_buf))
+    sp = ti.static(Spill(f=spill_f, tq=spill_tq, targets=spill_targets, n_targets=n_spill_targets, mark=spill_mark,
+                         bounds=bounds, sync=sync, parts=parts, spin_limit=spin_limit))
     n = radius.shape[0]
     dt, rebuild_dr2, regather_dr2, vmax2 = step_limits(m)
-    lim = ti.static(StepLimits(dt, rebuild_dr2, regather_dr2, vmax2))
+    lim = ti.static(StepLimits(dt=dt, rebuild_dr2=rebuild_dr2, regather_dr2=regather_dr2, vmax2=vmax2))
     ti.loop_config(block_dim=BLOCK)
     for t in range(parts * BLOCK):
         if t % BLOCK == 0:
@@ -306,7 +310,7 @@ class SplitEngine(Engine):
         if self._serial is None:
             try:
                 return super().advance(nsteps, tracer_buf)
-            except _BarrierTimeout:  # the chunk's state is restored: rerun it serially
+            except LaunchAborted:  # a barrier timed out; the chunk's state is restored: rerun it serially
                 warnings.warn("engine.structure 'split': the threads did not all start (or the machine is "
                               "oversubscribed); this simulation continues on the serial structure",
                               RuntimeWarning, stacklevel=3)
@@ -318,15 +322,9 @@ class SplitEngine(Engine):
         b = self.buffers
         terms, ids, buf = self.tracer_arrays(tracer_buf)
         b.owned["sync"][:] = 0
-        b.owned["thread_stats"][:] = 0
-        snap = self.state.snapshot()
+        reset_stats(b.owned["thread_stats"])
         b.launch(advance_split, stats=b.owned["thread_stats"], parts=self.parts, spin_limit=self._spin_limit(),
                  step0=self.state.step, nsteps=nsteps, terms=terms, tracer_ids=ids, tracer_buf=buf)
         if b.owned["sync"][SYNC_ABORT]:
-            self.state.restore(snap)
-            raise _BarrierTimeout
+            raise LaunchAborted("a spin barrier timed out")
         return Status.merge_threads(b.owned["thread_stats"], self.parts)
-
-
-class _BarrierTimeout(Exception):
-    """A spin barrier gave up (not all P threads run): the launch was undone."""

@@ -20,7 +20,7 @@ class Slot(IntEnum):
 
     STEPS = 0  #: steps completed in the launch
     REBUILDS = 1  #: neighbour-list rebuilds in the launch
-    ERROR = 2  #: an :class:`Err` code (the first error wins)
+    ERROR = 2  #: an :class:`Err` code (serial, split: the first error wins; see :func:`parallel._fail`)
     ERR_STEP = 3  #: the step of the error
     ERR_PARTICLE = 4  #: the internal index of the particle (the lowest, where several fail at once)
     NEEDED = 5  #: on ``OVERFLOW``: the list capacity the build needed

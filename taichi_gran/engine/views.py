@@ -6,10 +6,10 @@ top, groups them into these NamedTuples with ``ti.static``::
 
     p = ti.static(Particles(x, image, x_ref, v, w, f, tq, radius, mass, plate_hist))
 
-The ``ti.func``s take a group as one ``ti.template()`` parameter and read ``p.x[2 * i]``. A
-view is resolved at compile time: it costs nothing at run time (measured: paired speed ratio
-≥ 0.99 against flat positional parameters, bit-identical results, ``docs/engine.md``) and a
-misspelt member is a compile error instead of a swapped array.
+(by keyword in the kernels: ``Particles(x=x, image=image, …)``). The ``ti.func``s take a group as
+one ``ti.template()`` parameter and read ``p.x[2 * i]``. A view is resolved at compile time: it
+costs nothing at run time (measured: paired speed ratio ≥ 0.99 against flat positional
+parameters, bit-identical results, ``docs/engine.md``), and a misspelt member is a compile error.
 
 Every per-particle array is flat: component a of particle i at ``2 i + a``; list entry k of
 particle i at ``i·capacity + k`` (its history ξ at ``2 (i·capacity + k) + a``).
@@ -105,14 +105,6 @@ class Tracers(NamedTuple):
 
     ids: Any  #: (T) internal indices
     buf: Any  #: (nsteps·T·4) unwrapped x, y and v_x, v_y per step and tracer
-
-
-class Chunk(NamedTuple):
-    """One launch: where it starts, how long it runs, where it reports."""
-
-    stats: Any  #: the stats blocks (:mod:`taichi_gran.engine.status`)
-    step0: Any  #: the step the launch starts from
-    nsteps: Any  #: steps to run
 
 
 class Spill(NamedTuple):

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..scene import SceneError
-from ..storage import checked_read, open_run
+from ..runfile import checked_read, open_run
 from .tables import local_slope, log_indices
 
 CYCLE_FRAMES = 100  # frames per period of the finely sampled cycle (Figs. 2, 3)
