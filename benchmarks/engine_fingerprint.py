@@ -46,19 +46,23 @@ def case_scene(case: str, structure: str):
     return sc.replace(**sections)
 
 
-def state_digest(state, extra: list[np.ndarray] = ()) -> str:
-    """SHA-256 of every array the step reads or writes (the checkpoint's contents) and the step."""
-    h = hashlib.sha256()
-    for name in ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_hist", "plate_hist"):
-        h.update(np.ascontiguousarray(getattr(state, name)).tobytes())
-    h.update(np.int64(state.step).tobytes())
-    for a in extra:
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
+ARRAYS = ("x", "image", "v", "w", "f", "tq", "x_ref", "nb_count", "nb_j", "nb_hist", "plate_hist")
 
 
-def fingerprint(case: str, structure: str) -> str:
-    """Fingerprint of one case: setup, then 2,000 steps in chunks of 500 with tracers recorded."""
+def digests(state, tracer_samples: np.ndarray, rebuilds: int) -> dict[str, str]:
+    """SHA-256 of every array the step reads or writes (the checkpoint's contents), of the step, the
+    tracer samples and the rebuild count, each on its own (a failure names what changed), and of
+    them all together (``all``, in this order)."""
+    parts = {name: np.ascontiguousarray(getattr(state, name)).tobytes() for name in ARRAYS}
+    parts.update(step=np.int64(state.step).tobytes(), tracers=np.ascontiguousarray(tracer_samples).tobytes(),
+                 rebuilds=np.int64(rebuilds).tobytes())
+    out = {name: hashlib.sha256(b).hexdigest() for name, b in parts.items()}
+    out["all"] = hashlib.sha256(b"".join(parts.values())).hexdigest()
+    return out
+
+
+def fingerprint(case: str, structure: str) -> dict[str, str]:
+    """The :func:`digests` of one case: setup, then 2,000 steps in chunks of 500 with tracers recorded."""
     from taichi_gran import Simulation
 
     sim = Simulation(case_scene(case, structure))
@@ -67,7 +71,7 @@ def fingerprint(case: str, structure: str) -> str:
         buf = np.zeros((500, len(TRACERS), 4), sim.state.dtype)
         sim.advance(500, buf)
         samples.append(buf)
-    return state_digest(sim.state, samples + [np.int64(sim.rebuilds)])
+    return digests(sim.state, np.concatenate(samples), sim.rebuilds)
 
 
 def main(argv=None) -> int:
@@ -80,7 +84,7 @@ def main(argv=None) -> int:
     print(json.dumps(out, indent=1))
     print("package:", Path(taichi_gran.__file__).parent)
     if args.write:
-        STORE.write_text(json.dumps(out, indent=1) + "\n")
+        STORE.write_text(json.dumps({"made_by": "benchmarks/engine_fingerprint.py", "cases": out}, indent=1) + "\n")
     return 0
 
 

@@ -17,7 +17,8 @@ log = logging.getLogger("taichi_gran")
 
 
 def version_text() -> str:
-    """str: package, Python and Taichi versions and the Taichi backend, without importing Taichi."""
+    """str: package, Python and Taichi versions and the Taichi backend (versions from the installed
+    metadata: no Taichi runtime is started)."""
     import platform
     from importlib import metadata
 
@@ -169,7 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a scene file and write one HDF5 run file")
     r.add_argument("scene", help="scene YAML file, or the name of a shipped scene (taichi-gran scenes lists them); "
                                  "a file of that name wins")
-    r.add_argument("--out", help="output folder (default: runs/); the file is <scene name>.h5")
+    r.add_argument("--out", help="output folder (default: runs/); the file is <scene name>.h5, or the scene's "
+                                  "output.file")
     r.add_argument("--cycles", type=int, help="driving periods to run (default: the scene's output.cycles)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing run file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -47,7 +47,8 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from .errors import ExportError, RunFileError
+from .errors import ExportError, RenderError, RunFileError
+from .lammps_io import format_float as _fmt
 from .lammps_io import write_data
 from .runfile import FRAME_FIELDS, Frame, RunFile
 
@@ -178,13 +179,30 @@ def _write_lammps_data(run: RunFrames, frames: Sequence[int], out: Path) -> None
                      f"(taichi_gran export; types {types_text})")
 
 
-def _fmt(value: float) -> str:
-    return repr(float(value))
+def _texts(values: np.ndarray, what: str) -> list[str]:
+    """The text of each value, as :func:`_fmt` writes one (``repr``), all at once; NaN and ±inf refused."""
+    values = np.asarray(values, dtype=np.float64)
+    if not np.isfinite(values).all():
+        raise ExportError(f"cannot write non-finite {what} (first {values[~np.isfinite(values)][0]!r})")
+    return list(map(repr, values.tolist()))
+
+
+def _ints(values: np.ndarray) -> list[str]:
+    return list(map(str, np.asarray(values, dtype=np.int64).tolist()))
+
+
+def _rows(columns: Sequence[Sequence[str]]) -> str:
+    """One line per particle, its columns joined by spaces."""
+    return "".join(" ".join(row) + "\n" for row in zip(*columns))
 
 
 def _write_lammps_dump(run: RunFrames, frames: Sequence[int], out: Path) -> None:
     lx, ly = run.box
     zlo, zhi = LAMMPS_Z_BOUNDS
+    # the columns no frame changes, built once
+    ids, types = _ints(np.arange(1, run.n + 1)), _ints(run.species + 1)
+    radius, mass = _texts(run.radius, "radii"), _texts(run.mass, "masses")
+    zeros_f, zeros_i = ["0.0"] * run.n, ["0"] * run.n
     with open(out, "w", encoding="utf-8") as fh:
         for fr in run.frames(frames):
             wrapped, image = wrap(fr.position, run.box)
@@ -197,28 +215,29 @@ def _write_lammps_dump(run: RunFrames, frames: Sequence[int], out: Path) -> None
             fh.write(f"ITEM: TIMESTEP\n{fr.step}\nITEM: NUMBER OF ATOMS\n{run.n}\n"
                      f"ITEM: BOX BOUNDS pp pp pp\n0.0 {_fmt(lx)}\n0.0 {_fmt(ly)}\n{zlo!r} {zhi!r}\n"
                      f"ITEM: ATOMS {' '.join(columns)}\n")
-            for i in range(run.n):
-                row = [str(i + 1), str(int(run.species[i]) + 1), _fmt(wrapped[i, 0]), _fmt(wrapped[i, 1]), "0.0"]
-                if fr.velocity is not None:
-                    row += [_fmt(fr.velocity[i, 0]), _fmt(fr.velocity[i, 1]), "0.0"]
-                row += [_fmt(run.radius[i]), str(int(image[i, 0])), str(int(image[i, 1])), "0", _fmt(run.mass[i])]
-                if fr.angular_velocity is not None:
-                    row.append(_fmt(fr.angular_velocity[i]))
-                fh.write(" ".join(row) + "\n")
+            cols = [ids, types, _texts(wrapped[:, 0], "positions"), _texts(wrapped[:, 1], "positions"), zeros_f]
+            if fr.velocity is not None:
+                cols += [_texts(fr.velocity[:, 0], "velocities"), _texts(fr.velocity[:, 1], "velocities"), zeros_f]
+            cols += [radius, _ints(image[:, 0]), _ints(image[:, 1]), zeros_i, mass]
+            if fr.angular_velocity is not None:
+                cols.append(_texts(fr.angular_velocity, "angular velocities"))
+            fh.write(_rows(cols))
 
 
 def _write_xyz(run: RunFrames, frames: Sequence[int], out: Path) -> None:
     lx, ly = run.box
     # extended XYZ wants a 3D lattice: a unit z vector, not periodic
     lattice = f"{_fmt(lx)} 0.0 0.0 0.0 {_fmt(ly)} 0.0 0.0 0.0 1.0"
+    # the columns no frame changes, built once
+    names = [run.species_names[s] for s in run.species.tolist()]
+    radius, zeros = _texts(run.radius, "radii"), ["0.0"] * run.n
     with open(out, "w", encoding="utf-8") as fh:
         for fr in run.frames(frames):
             wrapped, _ = wrap(fr.position, run.box)
             fh.write(f"{run.n}\nLattice=\"{lattice}\" Properties=species:S:1:pos:R:3:radius:R:1 "
                      f"pbc=\"T T F\" Time={_fmt(fr.time)} Step={fr.step}\n")
-            for i in range(run.n):
-                fh.write(f"{run.species_names[run.species[i]]} {_fmt(wrapped[i, 0])} {_fmt(wrapped[i, 1])} 0.0 "
-                         f"{_fmt(run.radius[i])}\n")
+            fh.write(_rows([names, _texts(wrapped[:, 0], "positions"), _texts(wrapped[:, 1], "positions"), zeros,
+                            radius]))
 
 
 _WRITERS = {"gsd": _write_gsd, "lammps-data": _write_lammps_data, "lammps-dump": _write_lammps_dump,
@@ -245,7 +264,7 @@ def export_run(path: str | os.PathLike, fmt: str, out: str | os.PathLike, frames
         ExportError: unknown format, not a run file, a bad frame selection, several frames for a
             one-frame format, or ``out`` exists and ``overwrite`` is False.
     """
-    from .render import RenderError, parse_frames
+    from .render import parse_frames
 
     if fmt not in _WRITERS:
         raise ExportError(f"--format {fmt!r}: unknown format; allowed: {', '.join(FORMATS)}")

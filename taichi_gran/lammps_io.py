@@ -400,6 +400,11 @@ def _fmt(val) -> str:
     return repr(val)
 
 
+#: the text of one float in the files taichi_gran writes: ``repr(float(val))`` (reads back
+#: bit-identical); refuses NaN and ±inf (ValueError). Shared with :mod:`taichi_gran.export`.
+format_float = _fmt
+
+
 def write_data(path: str | os.PathLike, x: ArrayLike | LammpsData, radius: ArrayLike | None = None,
                box_lo: ArrayLike | None = None, box_hi: ArrayLike | None = None, *,
                types: ArrayLike | None = None, density: ArrayLike = 1.0, image: ArrayLike | None = None,

@@ -53,16 +53,17 @@ def sample_cycles(run_path: str | os.PathLike, out: str | os.PathLike, cycles: i
 
 
 def contact_pairs(positions: np.ndarray, radius: np.ndarray, box) -> set[tuple[int, int]]:
-    """Pairs (i < j) with |r_ij| < R_i + R_j under the minimum image (periodic box)."""
-    from scipy.spatial import cKDTree
+    """Pairs (i < j) with |r_ij| < R_i + R_j under the minimum image (periodic box).
 
-    L = np.asarray(box, dtype=float)
-    tree = cKDTree(np.mod(positions, L), boxsize=L)
-    cand = tree.query_pairs(2 * float(np.max(radius)), output_type="ndarray")
-    d = positions[cand[:, 0]] - positions[cand[:, 1]]
-    d -= L * np.round(d / L)
-    touch = np.sum(d * d, axis=1) < (radius[cand[:, 0]] + radius[cand[:, 1]]) ** 2
-    return {(int(a), int(b)) for a, b in cand[touch]}
+    The pair search is packing's own (:func:`~taichi_gran.packing.pairs_within` on positions
+    wrapped by :func:`~taichi_gran.packing.wrap_positions`, which guards np.mod's round-up to L).
+    """
+    from .packing import pairs_within, wrap_positions
+
+    L = np.asarray(box, dtype=np.float64)
+    r = np.asarray(radius, dtype=np.float64)
+    i, j = pairs_within(wrap_positions(np.asarray(positions, dtype=np.float64), L), r, L, 0.0)
+    return {(int(a), int(b)) for a, b in zip(i, j)}
 
 
 class CycleLoops(Compute):

@@ -30,6 +30,8 @@ __all__ = [
     "max_overlap",
     "make_packing",
     "PHI_JAMMING",
+    "wrap_positions",
+    "pairs_within",
 ]
 
 #: Jamming packing fraction of random 2D bidisperse (1:1.4, 50/50) disk packings.
@@ -186,14 +188,17 @@ def packing_fraction(radius: ArrayLike, box: ArrayLike) -> float:
     return math.pi * float(np.sum(r * r)) / float(b[0] * b[1])
 
 
-def _wrap(x: np.ndarray, box: np.ndarray) -> np.ndarray:
+def wrap_positions(x: np.ndarray, box: np.ndarray) -> np.ndarray:
     """Wrap positions into [0, L) (np.mod can round up to exactly L)."""
     x = np.mod(x, box)
     return np.where(x >= box, x - box, x)
 
 
-def _pairs(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs (i < j) whose minimum-image distance is < R_i + R_j + reach."""
+def pairs_within(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (i < j) whose minimum-image distance is < R_i + R_j + reach.
+
+    ``xw``: positions already wrapped into [0, L) (see :func:`wrap_positions`).
+    """
     n = r.size
     if n <= _BRUTE_FORCE_N:
         i, j = np.triu_indices(n, k=1)
@@ -207,6 +212,9 @@ def _pairs(xw: np.ndarray, r: np.ndarray, box: np.ndarray, reach: float) -> tupl
     d -= box * np.rint(d / box)
     keep = np.einsum("ij,ij->i", d, d) < (r[i] + r[j] + reach) ** 2
     return i[keep], j[keep]
+
+
+_wrap, _pairs = wrap_positions, pairs_within  # the names used inside this module
 
 
 def max_overlap(positions: ArrayLike, radius: ArrayLike, box: ArrayLike, relative: bool = True) -> float:

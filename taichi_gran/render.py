@@ -34,8 +34,8 @@ import taichi as ti
 from numpy.typing import ArrayLike
 
 from taichi_gran import _taichi
-from taichi_gran.errors import RenderError, RunFileError
-from taichi_gran.runfile import CheckedDataset, RunFile, tracer_datasets
+from taichi_gran.errors import RenderError
+from taichi_gran.runfile import RunFile
 
 log = logging.getLogger(__name__)
 
@@ -637,25 +637,25 @@ def render_run(
             r_ref = np.asarray(run.positions[ref], dtype=float)
         if color == "speed":
             vel = run.values("velocity", "color='speed'")
-            if vel.shape[0] < max(idx) + 1 or vel.shape[1:] != (run.n, 2):
-                raise RunFileError(
-                    f"{run.path}: /particles/all/velocity/value has shape {vel.shape}; "
-                    f"need ({max(idx) + 1}+, {run.n}, 2) for the selected frames"
-                )
         if color == "species":
             cidx, pal = _species_colors(run, palette)
         else:
             pal = PAPER_PALETTE
 
-        def scalars(f):
+        def positions(f):
+            return np.asarray(run.positions[f], dtype=float)
+
+        def scalars(f, pos):
+            # pos: frame f's positions, read once by the caller (only displacement uses them)
             if color == "displacement":
-                return np.linalg.norm(np.asarray(run.positions[f], dtype=float) - r_ref, axis=1)
+                return np.linalg.norm(pos - r_ref, axis=1)
             return np.linalg.norm(np.asarray(vel[f], dtype=float), axis=1)
 
         scale = vmax
         if color != "species" and scale is None:
             # One scale for the whole sequence, so colours compare between frames.
-            scale = max(float(np.percentile(scalars(f), 99)) if run.n else 0.0 for f in idx)
+            scale = max(float(np.percentile(scalars(f, positions(f) if color == "displacement" else None), 99))
+                        if run.n else 0.0 for f in idx)
             if not scale > 0:
                 scale = 1.0
 
@@ -678,12 +678,12 @@ def render_run(
                 writer = iio.imopen(video_path, "w", plugin="pillow", extension=".gif")
         try:
             for f in idx:
-                pos = np.asarray(run.positions[f], dtype=float)
+                pos = positions(f)  # the one read of this frame's positions
                 if color == "species":
                     colors = cidx
                 else:
-                    colors = scalar_colors(scalars(f), 0.0, scale, cmap)
-                paths = tracer_src(f) if tracer_src is not None else None
+                    colors = scalar_colors(scalars(f, pos), 0.0, scale, cmap)
+                paths = tracer_src(f, pos) if tracer_src is not None else None
                 img = render_frame(
                     pos, run.radius, colors, run.box, size=size, palette=pal, background=background,
                     tracer_paths=paths, tracer_color=tracer_color,
@@ -709,7 +709,8 @@ def render_run(
 
 
 def _tracer_source(run: RunFile, tracers: Iterable[int],
-                   first_frame: int) -> Callable[[int], list[np.ndarray]] | None:
+                   first_frame: int) -> Callable[..., list[np.ndarray]] | None:
+    """The tracer paths of a frame, ``source(f, pos)`` (``pos``: frame f's positions, if read already), or None."""
     ids = np.asarray(list(tracers), dtype=np.int64).reshape(-1)
     if ids.size == 0:
         return None
@@ -717,23 +718,20 @@ def _tracer_source(run: RunFile, tracers: Iterable[int],
     if bad.size:
         raise RenderError(f"tracer id {int(bad[0])} out of range: {run.name} has {run.n} particles (0..{run.n - 1})")
     frame_steps = run.step
-    samples = tracer_datasets(run.h5)  # /particles/tracers, or /observables/tracers in older files
-    if samples is not None:
-        tid = np.asarray(CheckedDataset(samples.id, run.path)[()], dtype=np.int64)
+    # /particles/tracers, or /observables/tracers in older files: the recorded samples from the first frame's step on
+    tr = run.tracers(first_step=int(frame_steps[first_frame]), velocity=False)
+    if tr is not None:
+        tid = np.asarray(tr["id"], dtype=np.int64)
         where = {int(t): k for k, t in enumerate(tid)}
         if all(int(i) in where for i in ids):
             cols = [where[int(i)] for i in ids]
-            ns = samples.samples  # only the samples the writer recorded
-            tsteps = np.asarray(CheckedDataset(samples.step, run.path)[:ns], dtype=np.int64)
-            s0 = frame_steps[first_frame]
-            first = int(np.searchsorted(tsteps, s0, side="left"))  # steps increase
-            tpos = np.asarray(CheckedDataset(samples.position, run.path)[first:ns], dtype=float)[:, cols, :]
-            tsteps = tsteps[first:]
+            tsteps = np.asarray(tr["step"], dtype=np.int64)
+            tpos = np.asarray(tr["position"], dtype=float)[:, cols, :]
 
-            def from_observable(f):
+            def from_observable(f, pos=None):
                 m = tsteps <= frame_steps[f]
                 # End each path exactly at the frame's own position (the drawn disk).
-                now = np.asarray(run.positions[f], dtype=float)[ids]
+                now = (np.asarray(run.positions[f], dtype=float) if pos is None else pos)[ids]
                 return [np.vstack([tpos[m, k], now[k]]) for k in range(len(ids))]
 
             return from_observable
@@ -742,7 +740,7 @@ def _tracer_source(run: RunFile, tracers: Iterable[int],
     uniq, inv = np.unique(ids, return_inverse=True)
     fpos = np.asarray(run.positions[: run.n_frames, uniq, :], dtype=float)[:, inv, :]
 
-    def from_frames(f):
+    def from_frames(f, pos=None):
         lo, hi = (first_frame, f) if f >= first_frame else (f, first_frame)
         seg = fpos[lo : hi + 1]
         if f < first_frame:

@@ -75,7 +75,7 @@ class CheckpointSchedule:
         self.writer = writer
         self.enabled = writer is not None and bool(output["checkpoint"])
         self.every = output["checkpoint_every"]
-        self.seconds = output.get("checkpoint_seconds", 300.0)
+        self.seconds = output["checkpoint_seconds"]
         self.frames = 0  # frames written since the last checkpoint
         self.last = time.monotonic()
 

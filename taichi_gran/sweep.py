@@ -7,7 +7,8 @@ by address); each task builds its :class:`~taichi_gran.simulation.Simulation` in
 worker process, writes ``<out_dir>/<label>.h5``, optionally analyses it, and returns a
 summary dict. The summaries are collected into ``<out_dir>/sweep.json`` as the tasks
 finish, so an interrupted sweep keeps what finished, and a rerun skips every point whose
-run file is already complete (resumable sweeps).
+run file is already complete and continues an unfinished one from its checkpoint
+(resumable sweeps).
 
 Every worker initialises Taichi itself, lazily, at its first Simulation (nothing here
 imports Taichi), and with one CPU thread unless the scene says otherwise: N workers on N
@@ -30,14 +31,13 @@ from typing import Any, Callable, Iterable
 
 import yaml
 
-from .scene import PLATE, SECTIONS, Scene, SceneError, resolve
+from .scene import PLATE, SECTIONS, Scene, SceneError, load_yaml, resolve
 
 log = logging.getLogger(__name__)
 
 #: Top-level scene keys a sweep may set (``name`` is the sweep's label, never a parameter).
 SETTABLE_TOP = list(SECTIONS) + ["species", "plate"]
 
-_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
 _UNSAFE = re.compile(r"[^A-Za-z0-9._=+-]+")
 _MAX_LABEL = 180  # stays well below the 255-byte file-name limit with ".h5"
 
@@ -61,21 +61,14 @@ def _split_top_level(text: str) -> list[str]:
 
 
 def parse_value(text: str) -> Any:
-    """One sweep value, typed as YAML would type it (``0.8`` float, ``1`` int, ``true`` bool).
-
-    PyYAML reads ``1e-3`` (no dot) as a string; such numbers are made floats here, since a
-    sweep value that looks like a number is meant as one.
+    """One sweep value, read by the scene files' own YAML loader (:func:`~taichi_gran.scene.load_yaml`),
+    so it means what it would mean in a scene file: ``0.8`` float, ``1`` int, ``true`` bool, and
+    ``1e-3`` a float (PyYAML alone reads it as a string), inside lists and mappings too.
 
     Raises:
-        SceneError: the text is not valid YAML.
+        SceneError: the text is not valid YAML (or has a duplicate key).
     """
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise SceneError(f"sweep value {text!r}: not valid YAML ({e})") from None
-    if isinstance(value, str) and _NUMBER.match(value.strip()):
-        value = float(value)
-    return value
+    return load_yaml(text, source=f"sweep value {text!r}")
 
 
 def parse_settings(items: Iterable[str]) -> dict[str, list]:
@@ -290,12 +283,15 @@ def run_point(task: dict) -> dict:
                "wall_s": None, "steps_per_s": None, "analysis": None, "analysis_error": None,
                "worker_pid": os.getpid()}
     sim = None
+    step0 = 0  # the step this call starts from (a resumed point's checkpoint step)
     try:
         scene = Scene.from_dict(task["scene"], source=task["label"])
         cycles = scene["output"]["cycles"] if task["cycles"] is None else int(task["cycles"])
         summary["cycles"] = cycles
         if task.get("resume"):  # an unfinished run of this point: continue it from its checkpoint
-            sim = Simulation.from_checkpoint(task["path"])
+            # the task's engine (run_sweep's one thread / serial structure), not the file's
+            sim = Simulation.from_checkpoint(task["path"], engine=scene["engine"])
+            step0 = int(sim.state.step)
             sim.run(steps=sim.steps_left(cycles), out=task["path"], append=True)
         else:
             sim = Simulation(scene)  # initialises Taichi in this worker on its first point
@@ -307,8 +303,8 @@ def run_point(task: dict) -> dict:
         summary["status"] = f"failed: {type(e).__name__}: {e}"
     if sim is not None:
         summary["steps"] = int(sim.state.step)
-        # kernel-time rate, the number `taichi-gran run` reports
-        summary["steps_per_s"] = sim.state.step / sim.wall_time if sim.wall_time > 0 else None
+        # kernel-time rate of the steps this call ran, the number `taichi-gran run` reports
+        summary["steps_per_s"] = (sim.state.step - step0) / sim.wall_time if sim.wall_time > 0 else None
     if summary["status"] == "complete" and task["analyze"]:
         summary["analysis"], summary["analysis_error"] = _analyze(task["path"])
     summary["wall_s"] = time.perf_counter() - t0
@@ -338,14 +334,14 @@ def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, st
     rerun); 'different' is a complete run of another scene or length: not skipped and not
     silently replaced (only ``overwrite`` replaces it).
     """
-    from .runfile import RunFile
+    from .runfile import RunFile, checkpoint_groups
 
     if not path.exists():
         return "missing", None
     try:
         with RunFile(path) as run:  # refuses damaged frames: rerun it
             status, stored, nframes = run.status, run.scene_data(), run.n_frames
-            has_checkpoint = "checkpoint" in run.h5 or "checkpoint_slots" in run.h5
+            has_checkpoint = bool(checkpoint_groups(run.h5))  # a complete slot (or the linked one)
     except Exception:
         return "incomplete", None  # unreadable (a writer killed mid-flush): rerun it
     want = cycles * scene_data["output"]["frames_per_cycle"] + 1
@@ -383,7 +379,9 @@ def run_sweep(base: Scene, settings: dict[str, list], seeds: int = 1, out_dir: s
 
     One task per point (see :func:`run_point`); tasks get plain dicts, never Scene objects.
     Points whose run file is already complete (same scene, same length) are skipped unless
-    ``overwrite``; files left ``running`` or ``failed`` by an earlier sweep are rerun.
+    ``overwrite``; a file an earlier sweep left unfinished (``running`` or ``failed``) is
+    resumed from its last complete checkpoint when it is the same scene and has one, and
+    rerun from the start otherwise (no complete checkpoint, another scene, unreadable).
     ``out_dir/sweep.json`` is rewritten as each point finishes.
 
     Args:
@@ -405,7 +403,8 @@ def run_sweep(base: Scene, settings: dict[str, list], seeds: int = 1, out_dir: s
     Returns:
         list[dict]: one summary per point, in grid order: label, path, parameters, status
         ('complete' or 'failed: <message>'), skipped, cycles, steps, wall_s (the whole task:
-        set-up, compile, run, analysis), steps_per_s (in the step kernel), analysis
+        set-up, compile, run, analysis), steps_per_s (of the steps this task ran, in the step
+        kernel; a resumed point's earlier steps are not counted), analysis
         (analyze_file's summary or None), analysis_error, worker_pid.
 
     Raises:

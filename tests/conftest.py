@@ -210,6 +210,7 @@ def run_file_factory():
     """
     from taichi_gran import Scene
     from taichi_gran.state import State, sphere_mass
+    from taichi_gran.export import wrap
     from taichi_gran.runfile import RunWriter
 
     def make(path, positions, radius=0.5, box=(20.0, 20.0), species=None, velocities=None,
@@ -244,9 +245,7 @@ def run_file_factory():
                                       np.asarray(tracers["velocity"], float)], axis=-1)
                 writer.append_tracers(np.asarray(tracers["step"], np.int64), buf, dt)
             for k in range(nf):
-                image = np.floor(positions[k] / box_a)
-                st.x[...] = positions[k] - image * box_a
-                st.image[...] = image
+                st.x[...], st.image[...] = wrap(positions[k], box_a)  # into [0, L), round-off included
                 st.v[...] = velocities[k]
                 st.w[...] = omega[k]
                 st.step = k * spf

@@ -1,7 +1,7 @@
 """Known-answer tests of taichi_gran.analysis and taichi_gran.plots on synthetic run files.
 
 The run files are written by the engine's own writer (the ``run_file_factory`` fixture of
-conftest.py, on ``taichi_gran.storage.RunWriter``) with prescribed unwrapped positions (id order,
+conftest.py, on ``taichi_gran.runfile.RunWriter``) with prescribed unwrapped positions (id order,
 one frame per period, frame 0 = step 0), so these tests know the answers and do not run the engine.
 """
 import math

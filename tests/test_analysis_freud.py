@@ -3,7 +3,7 @@
 freud works in float32 and does not centre the coordinates, so it is given centred x
 coordinates (per particle, over the frames): then its windowed MSD is Δ_s²(m) and its direct
 mode on frames[n:] is the aging Δ²(n, m), to float32 precision (estimated relative error
-~1e-6 here; the tolerance is 1e-3).
+~1e-6 here: freud sums in float32; the tolerance is 1e-5).
 """
 import numpy as np
 import pytest
@@ -31,11 +31,11 @@ def centred_x(frames):
 def test_stationary_msd_matches_freud_window_mode(frames):
     ours = StroboscopicMSD(component="x").compute(frames).msd
     theirs = freud.msd.MSD(mode="window").compute(centred_x(frames)).msd
-    np.testing.assert_allclose(theirs[1:], ours[1:], rtol=1e-3)
+    np.testing.assert_allclose(theirs[1:], ours[1:], rtol=1e-5)
 
 
 def test_aging_msd_matches_freud_direct_mode_on_later_frames(frames):
     n = 10
     ours = StroboscopicMSD(component="x").compute(frames).delta2(n, np.arange(frames.shape[0] - n))
     theirs = freud.msd.MSD(mode="direct").compute(centred_x(frames)[n:]).msd
-    np.testing.assert_allclose(theirs[1:], ours[1:], rtol=1e-3)
+    np.testing.assert_allclose(theirs[1:], ours[1:], rtol=1e-5)

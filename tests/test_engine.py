@@ -6,22 +6,22 @@ import pytest
 
 from taichi_gran import Scene, Simulation
 from taichi_gran.engine import ENGINES, Err, Status
-from taichi_gran.engine.buffers import parameter_names
+from taichi_gran._taichi import available_cpus
+from taichi_gran.engine.buffers import STATE_ARRAYS
 from taichi_gran.engine.parallel import record_tracers, step_parallel
-from taichi_gran.engine.serial import advance, setup_forces
+from taichi_gran.engine.serial import advance
 from taichi_gran.engine.split import advance_split
 from taichi_gran.engine.status import N_SLOTS, ST_ERR_PARTICLE, ST_ERR_STEP, ST_ERROR, ST_STEPS, fresh_stats
 
 #: what each launch passes itself; everything else must come from the engine's Buffers
 PER_LAUNCH = {
-    setup_forces: dict(step0=0, terms=None),
-    advance: dict(step0=0, nsteps=1, terms=None, tracer_ids=None, tracer_buf=None),
+    advance: dict(step0=0, nsteps=1, setup=0, terms=None, tracer_ids=None, tracer_buf=None),
     advance_split: dict(step0=0, nsteps=1, terms=None, tracer_ids=None, tracer_buf=None, parts=2, spin_limit=1,
                         stats=None),
     step_parallel: dict(step=1, setup=0, terms=None),
     record_tracers: dict(tracer_ids=None, tracer_buf=None, s=0),
 }
-KERNELS = {"serial": (setup_forces, advance), "split": (setup_forces, advance_split),
+KERNELS = {"serial": (advance,), "split": (advance, advance_split),
            "parallel": (step_parallel, record_tracers)}
 
 pytestmark = pytest.mark.only_on(arch="cpu", fp="float64", reason="the bits compared are cpu/float64 ones")
@@ -35,20 +35,34 @@ def small_scene(structure="serial", **sections):
     return Scene.from_dict(data)
 
 
-@pytest.mark.parametrize("structure", sorted(KERNELS))
+@pytest.mark.parametrize("structure", [
+    "serial", "parallel",
+    pytest.param("split", marks=pytest.mark.skipif(available_cpus() < 2, reason="the split structure needs 2 CPUs"))])
 def test_buffers_provide_every_kernel_parameter_by_name(structure):
+    """Every parameter is filled, and with the right thing: the State's own arrays (no copies), the
+    engine's coefficients and scratch, the per-launch values."""
     sim = Simulation(small_scene(structure))
+    st, b = sim.state, sim.engine.buffers
     for kernel in KERNELS[structure]:
-        kw = sim.engine.buffers.kwargs_for(kernel, **PER_LAUNCH[kernel])
-        assert tuple(kw) == parameter_names(kernel)
+        kw = b.kwargs_for(kernel, **PER_LAUNCH[kernel])
+        for name, attr in STATE_ARRAYS.items():
+            if name in kw:
+                assert np.shares_memory(kw[name], getattr(st, attr)), name
+        for name in (set(kw) & set(b.owned)) - set(PER_LAUNCH[kernel]):
+            assert kw[name] is b.owned[name], name
+        for name, value in PER_LAUNCH[kernel].items():
+            assert kw[name] is value, name
+        if "capacity" in kw:
+            assert kw["capacity"] == st.capacity and kw["ncx"] == b.ncx
 
 
 def test_a_parameter_nothing_provides_or_a_value_nothing_takes_is_named():
     sim = Simulation(small_scene())
     with pytest.raises(TypeError, match="kernel advance: no buffer provides parameter 'nsteps'"):
-        sim.engine.buffers.kwargs_for(advance, step0=0, terms=None, tracer_ids=None, tracer_buf=None)
+        sim.engine.buffers.kwargs_for(advance, step0=0, setup=0, terms=None, tracer_ids=None, tracer_buf=None)
     with pytest.raises(TypeError, match="kernel advance has no parameter 'n_steps'"):
-        sim.engine.buffers.kwargs_for(advance, step0=0, n_steps=1, terms=None, tracer_ids=None, tracer_buf=None)
+        sim.engine.buffers.kwargs_for(advance, step0=0, n_steps=1, setup=0, terms=None, tracer_ids=None,
+                                      tracer_buf=None)
 
 
 def _digest(sim):

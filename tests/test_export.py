@@ -8,6 +8,7 @@ import yaml
 
 from taichi_gran import Scene, Simulation
 from taichi_gran.cli import main
+from taichi_gran.loops import contact_pairs
 from taichi_gran.export import ExportError, export_run, wrap
 from taichi_gran.lammps_io import read_data
 
@@ -147,6 +148,8 @@ def test_lammps_dump_round_trip(run_file, tmp_path):
         np.testing.assert_array_equal(np.column_stack([cols["vx"], cols["vy"]]), ref["velocity"][f])
         np.testing.assert_array_equal(cols["omegaz"], ref["omega"][f])
         np.testing.assert_array_equal(cols["radius"], ref["radius"])
+        # m = (4π/3) ρ R³ (LAMMPS atom_style sphere), written with repr: the float64 value to round-off
+        np.testing.assert_allclose(cols["mass"], 4 * np.pi / 3 * ref["density"] * ref["radius"] ** 3, rtol=1e-15)
         assert np.all(cols["z"] == 0) and np.all(cols["vz"] == 0) and np.all(cols["iz"] == 0)
 
 
@@ -207,9 +210,15 @@ def test_gsd_opens_in_freud(run_file, tmp_path):
     assert box.is2D
     np.testing.assert_allclose(box.unwrap(frame.particles.position, frame.particles.image)[:, :2]
                                + [box.Lx / 2, box.Ly / 2], stored(run_file[1])["position"][-1], atol=1e-4)
+    # the contacts |r_ij| < R_i + R_j, found by freud in the exported box, are ours (an independent pair search)
+    radius = frame.particles.diameter.astype(float) / 2
     nlist = freud.locality.AABBQuery(box, frame.particles.position).query(
-        frame.particles.position, {"r_max": 1.5, "exclude_ii": True}).toNeighborList()
-    assert len(nlist) > 0
+        frame.particles.position, {"r_max": 2 * radius.max(), "exclude_ii": True}).toNeighborList()
+    i, j = nlist.query_point_indices, nlist.point_indices
+    touch = (nlist.distances < radius[i] + radius[j]) & (i < j)
+    ref = stored(run_file[1])
+    ours = contact_pairs(ref["position"][-1], ref["radius"], ref["box"])
+    assert len(ours) > 10 and set(zip(i[touch].tolist(), j[touch].tolist())) == ours
 
 
 def test_gsd_opens_in_mdanalysis(run_file, tmp_path):

@@ -24,7 +24,7 @@ def test_circle_line_and_open_loop():
     polygon = FPC / 2 * a * a * np.sin(2 * np.pi / FPC)  # the sampled circle is a regular 64-gon
     assert loops.area[0] == pytest.approx(polygon, rel=1e-12)
     assert loops.area[1] == pytest.approx(0.0, abs=1e-15)
-    assert loops.area[2] < 0
+    assert loops.area[2] == pytest.approx(-polygon, rel=1e-12)  # clockwise; the uniform drift adds no area
     assert loops.closure[:2] == pytest.approx([0, 0], abs=1e-15)
     assert loops.closure[2] == pytest.approx(0.01, rel=1e-9)
     assert loops.contacts_persistent == 0
@@ -63,3 +63,12 @@ def test_sample_cycles_continues_the_run(tmp_path):
     assert f.frames.shape[0] == 11
     np.testing.assert_array_equal(f.frames[0], r.frames[2])
     np.testing.assert_array_equal(f.frames[-1], r.frames[3])
+
+
+@pytest.mark.parametrize("n_far", [0, 80])  # small N: packing's full pair list; N > 64: its tree
+def test_contact_pairs_position_a_hair_below_zero(n_far):
+    # np.mod(-1e-17, 20) rounds up to exactly 20.0, outside the tree's [0, L): must still be wrapped
+    far = np.column_stack([2.0 + 2.0 * (np.arange(n_far) % 8), 4.0 + 2.0 * (np.arange(n_far) // 8)])
+    pos = np.vstack([[[-1e-17, 0.5], [0.9, 0.5], [19.5, -1e-17]], far])
+    radius = np.full(len(pos), 0.5)
+    assert contact_pairs(pos, radius, (20.0, 20.0)) == {(0, 1), (0, 2)}

@@ -50,9 +50,11 @@ def cli(*args, timeout=300):
 
 
 # ------------------------------------------------------------------ failed writes
-def test_a_failed_write_stops_the_run_with_one_message_and_keeps_every_frame(tmp_path, monkeypatch):
-    """An I/O error while writing frame 3: RunWriteError naming the file and the cause, status
-    'failed: ...', frames 0-2 intact (equal to an undisturbed run's) and verified by the readers."""
+@pytest.mark.parametrize("code, text", [(errno.EIO, "Input/output error"), (errno.ENOSPC, "No space left on device")])
+def test_a_failed_write_stops_the_run_with_one_message_and_keeps_every_frame(tmp_path, monkeypatch, code, text):
+    """An I/O error (or a disk that fills up without the writer seeing it coming) while writing frame 3:
+    RunWriteError naming the file and the cause, status 'failed: ...', frames 0-2 intact (equal to an
+    undisturbed run's) and verified by the readers."""
     ref = tmp_path / "ref.h5"
     Simulation(Scene.from_dict(FAST)).run(out=ref)
     out = tmp_path / "broken.h5"
@@ -63,13 +65,13 @@ def test_a_failed_write_stops_the_run_with_one_message_and_keeps_every_frame(tmp
         if ds.name == "/particles/all/velocity/value":
             calls["n"] += 1
             if calls["n"] == 4:  # frame 3: position already appended, velocity fails
-                raise OSError(errno.EIO, "Can't synchronously write data")
+                raise OSError(code, "Can't synchronously write data")
         real(ds, values)
 
     monkeypatch.setattr(storage.RunWriter, "_append", staticmethod(failing_append))
-    with pytest.raises(RunWriteError, match=r"broken\.h5: cannot write frame 3 \(step 300\): Input/output error"):
+    with pytest.raises(RunWriteError, match=rf"broken\.h5: cannot write frame 3 \(step 300\): {text}"):
         Simulation(Scene.from_dict(FAST)).run(out=out)
-    assert status(out).startswith("failed: ") and "Input/output error" in status(out)
+    assert status(out).startswith("failed: ") and text in status(out)
     got, want = frames(out), frames(ref)
     for k in got:
         assert np.array_equal(got[k], want[k][:3]), k
@@ -204,11 +206,16 @@ def test_killed_at_random_times_resumes_or_says_why(tmp_path):
     ref = tmp_path / "ref.h5"
     Simulation(Scene.from_dict(SLOW)).run(cycles=1, out=ref)
     rng = random.Random(11)
-    for k, delay in enumerate([0.0, rng.uniform(0.2, 1.5)]):
+    resumed = 0
+    # at once, at a random time, and after 3 frames (the frame-0 checkpoint is then certainly there)
+    for k, delay in enumerate([0.0, rng.uniform(0.2, 1.5), "3 frames"]):
         out = tmp_path / f"k{k}"
         out.mkdir()
         proc = _start(scene, out)
-        time.sleep(delay)
+        if delay == "3 frames":
+            _wait_for_frames(out / "slow.h5", 3, proc)
+        else:
+            time.sleep(delay)
         proc.kill()
         proc.communicate(timeout=60)
         run = out / "slow.h5"
@@ -226,6 +233,8 @@ def test_killed_at_random_times_resumes_or_says_why(tmp_path):
         got, want = frames(run), frames(ref)
         for key in want:
             assert np.array_equal(got[key], want[key]), key
+        resumed += 1
+    assert resumed >= 1  # the resume path ran (at least for the kill after 3 frames)
 
 
 def test_checkpoint_at_frame_0_and_every_checkpoint_seconds(tmp_path):
@@ -281,13 +290,15 @@ def test_overwrite_keeps_the_old_file_until_the_new_run_has_a_checkpoint(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.h5"]
 
 
-@pytest.mark.parametrize("bad", ["/tmp/elsewhere.h5", "../up.h5", "sub/../../up.h5"])
+@pytest.mark.parametrize("bad", ["ABSOLUTE", "../up.h5", "sub/../../up.h5"])
 def test_output_file_outside_out_is_refused(tmp_path, capsys, bad):
+    elsewhere = tmp_path / "elsewhere.h5"  # an absolute path outside --out
+    bad = str(elsewhere) if bad == "ABSOLUTE" else bad
     scene = tmp_path / "s.yaml"
     scene.write_text(yaml.safe_dump(dict(FAST, output={"file": bad})))
     assert main(["run", str(scene), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "output.file" in capsys.readouterr().err
-    assert not (tmp_path / "o").exists() and not (tmp_path / "up.h5").exists()
+    assert not (tmp_path / "o").exists() and not (tmp_path / "up.h5").exists() and not elsewhere.exists()
 
 
 # ------------------------------------------------------------------ damage and legacy files
@@ -569,8 +580,6 @@ def test_property_malformed_or_duplicated_yaml_is_a_scene_error(tmp_path_factory
     path.write_text(f"{sec}:\n  {name}: 1\n  {name}: 2\n")
     with pytest.raises(SceneError, match=f"{sec}.{name}: duplicate key"):
         Scene.from_yaml(path)
-    path.write_text(f"{sec}:\n  {name}: {junk}\n")
-    try:
+    path.write_text(f"{sec}:\n  {name}: {junk}\n")  # every junk value is malformed YAML
+    with pytest.raises(SceneError, match="not valid YAML"):
         Scene.from_yaml(path)
-    except SceneError:
-        pass  # malformed YAML or an invalid value: either way one SceneError

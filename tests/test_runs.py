@@ -1,4 +1,5 @@
 """Run files: layout, bit-identical reruns, bit-identical resume, starting from stored states."""
+import getpass
 import subprocess
 import sys
 
@@ -79,7 +80,14 @@ def test_h5md_header_units_box_and_compression(tmp_path, monkeypatch):
         assert h["particles/all/position/value"].chunks == (1, 120, 2)  # one chunk per frame
         assert h["particles/tracers/position/value"].chunks == (1000, 2, 2)  # one per frame interval
     monkeypatch.delenv("TAICHI_GRAN_AUTHOR")
-    assert runfile.author_name() not in ("", "taichi_gran user")
+    monkeypatch.setattr(getpass, "getuser", lambda: "login")
+    assert runfile.author_name() == "login"  # without the variable: the login name
+
+    def no_user():
+        raise KeyError("getpwuid(): uid not found")
+
+    monkeypatch.setattr(getpass, "getuser", no_user)
+    assert runfile.author_name() == "unknown"  # no USER/LOGNAME and no passwd entry
 
 
 def test_frames_and_compressed_tracers_round_trip_exactly(tmp_path):

@@ -18,8 +18,9 @@ def test_stripes_perpendicular_to_the_drive_give_a_large_ratio(lattice):
     mask = np.sin(2 * np.pi * 3 * pos[:, 1] / M) > 0  # three stripes along x, modulated along y
     so = StripeOrder().compute(pos, box, mask)
     # a square wave of 3 periods: all weight at k_y = 3 (and odd harmonics); S(q_x, 0) vanishes on the lattice
-    assert so.ratio > 1e3
-    assert so.anisotropy > 0.99
+    # exactly, up to the round-off of a sum of ~10³ unit phasors (|Σ| ~ N ε ~ 1e-13: S ~ 1e-26)
+    assert so.s_x.max() < 1e-20 * so.s_y.max()
+    assert so.anisotropy == pytest.approx(1.0, abs=1e-12)
     assert so.peak_qy == pytest.approx(2 * np.pi * 3 / M)
     ns = mask.sum()  # the k_y = 3 mode equals the direct sum over the stripe particles
     expected = abs(np.sum(np.exp(2j * np.pi * 3 * pos[mask, 1] / M))) ** 2 / ns
@@ -30,8 +31,9 @@ def test_lanes_along_the_drive_give_the_inverse(lattice):
     pos, box = lattice
     mask = np.sin(2 * np.pi * 3 * pos[:, 0] / M) > 0
     so = StripeOrder().compute(pos, box, mask)
-    assert so.ratio < 1e-3
-    assert so.anisotropy < -0.99
+    assert so.s_y.max() < 1e-20 * so.s_x.max()  # the same lattice identity, along the other axis
+    assert so.ratio < 1e-20
+    assert so.anisotropy == pytest.approx(-1.0, abs=1e-12)
 
 
 def test_a_round_blob_is_isotropic(lattice):

@@ -197,3 +197,61 @@ def test_cli_sweep(cluster, tmp_path, capsys):
     # a bad --set is a user error (exit 2) found before any cluster starts
     assert main(["sweep", str(scene), "--set", "system.phi=2", "--out", str(out)]) == 2
     assert "system.phi = 2" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- review fixes
+def test_parse_value_reads_numbers_as_a_scene_file_does():
+    from taichi_gran.sweep import parse_value
+
+    # 1e-3 inside a list or mapping is a float too, as in a scene file
+    assert parse_settings(["k=[1e-3,2]"]) == {"k": [[0.001, 2]]}
+    assert parse_value("{a: 1e-3, b: [-2E+2]}") == {"a": 0.001, "b": [-200.0]}
+    assert parse_value("1e-3") == 0.001 and parse_value("abc") == "abc" and parse_value("0x") == "0x"
+
+
+def _tiny_run(tmp_path, cycles=1):
+    scene = base_scene(integration={"dt": STABLE})
+    path = tmp_path / "tiny.h5"
+    Simulation(scene).run(cycles=cycles, out=path)
+    return scene, path
+
+
+def test_no_complete_checkpoint_slot_is_not_resumable(tmp_path):
+    from taichi_gran.sweep import _existing_status
+
+    scene, path = _tiny_run(tmp_path)
+    with h5py.File(path, "r+") as h:  # an unfinished run whose every checkpoint slot is half written
+        h.attrs["status"] = "running"
+        del h["checkpoint"]
+        for g in h["checkpoint_slots"].values():
+            g.attrs["complete"] = 0
+    assert _existing_status(path, scene.data, 1) == ("incomplete", None)  # rerun, not resumed
+
+
+def _resume_task(scene, path, cycles, engine):
+    data = scene.data
+    data["engine"].update(engine)
+    return {"label": "tiny", "scene": data, "path": str(path), "cycles": cycles, "analyze": False,
+            "overwrite": False, "parameters": {}, "resume": True}
+
+
+def test_resume_uses_the_task_engine_and_counts_only_its_own_steps(tmp_path, monkeypatch):
+    from taichi_gran.sweep import run_point
+
+    scene, path = _tiny_run(tmp_path, cycles=1)
+    made = []
+    original = Simulation.from_checkpoint.__func__
+
+    def spy(cls, p, engine=None):
+        sim = original(cls, p, engine=engine)
+        made.append((sim, int(sim.state.step)))
+        return sim
+
+    monkeypatch.setattr(Simulation, "from_checkpoint", classmethod(spy))
+    task = _resume_task(scene, path, 2, {"threads": 1, "structure": "serial"})
+    summary = run_point(task)
+    assert summary["status"] == "complete"
+    (sim, step0), = made
+    assert sim.scene["engine"] == task["scene"]["engine"]  # the worker's engine, not the file's
+    assert step0 == scene.steps_per_cycle and summary["steps"] == 2 * scene.steps_per_cycle
+    assert summary["steps_per_s"] == pytest.approx((summary["steps"] - step0) / sim.wall_time)

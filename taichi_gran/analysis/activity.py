@@ -46,15 +46,15 @@ class Activity(Compute):
             self
         """
         if isinstance(frames, StroboscopicMSD):
-            msd = frames
+            d = np.array(frames.aging(self._lag, which))
         else:
-            # 'direct' with the single lag 0 only sets up the selection; A needs only aging(1)
-            msd = StroboscopicMSD(self._component, method="direct")
+            # A needs only Δ²(n, lag): set up the frames and selection, no MSD pass over the frames
+            msd = StroboscopicMSD(self._component)
             fr = Frames(frames, self._axes)
             if fr.shape[0] <= self._lag:
                 raise AnalysisError(f"need more than {self._lag} frames for the activity, have {fr.shape[0]}")
-            msd.compute(fr, species=species, mask=mask, n_min=0, n_max=fr.shape[0] - 1, lags=[0])
-        d = np.array(msd.aging(self._lag, which))
+            msd._select(fr, species=species, mask=mask)
+            d = np.array(msd._aging(self._lag, which))
         ref = float(d[0]) if d.size else float("nan")
         self._defined = bool(np.isfinite(ref) and ref > 0.0)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -63,7 +63,6 @@ class Activity(Compute):
         self._a = read_only(a)
         self._n = read_only(np.arange(d.size))
         self._ref = ref
-        self._called_compute = True
         return self
 
     @computed_property
@@ -158,7 +157,6 @@ class RelaxationTime(Compute):
             self._lower = float(nn[-1])
         else:
             self._status = "never_above"
-        self._called_compute = True
         return self
 
     @computed_property

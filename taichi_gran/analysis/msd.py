@@ -35,6 +35,13 @@ def _labels_from(n: int, species: np.ndarray | None, mask: np.ndarray | None) ->
     return labels
 
 
+def _selection(n: int, species: np.ndarray | None, mask: np.ndarray | None) -> tuple[np.ndarray, list, dict]:
+    """(labels, groups, counts): per-particle group labels (see :func:`_labels_from`), the groups
+    present, and the number of selected particles in each."""
+    labels = _labels_from(n, species, mask)
+    groups = [int(g) for g in np.unique(labels[labels >= 0])]
+    return labels, groups, {g: int(np.sum(labels == g)) for g in groups}
+
 
 
 def _msd_sums_fft(x: np.ndarray) -> np.ndarray:
@@ -186,8 +193,7 @@ class StroboscopicMSD(Compute):
         n_min = int(n_min)
         if not 0 <= n_min <= n_max <= nf - 1:
             raise AnalysisError(f"window [{n_min}, {n_max}] outside frames 0..{nf - 1}")
-        labels = _labels_from(n, species, mask)
-        groups = [int(g) for g in np.unique(labels[labels >= 0])]
+        labels, groups, counts = _selection(n, species, mask)
         L = n_max - n_min + 1
         all_lags = np.arange(L)
         lags_arr = all_lags if lags is None else np.asarray(sorted(set(int(m) for m in lags)), dtype=np.int64)
@@ -209,7 +215,6 @@ class StroboscopicMSD(Compute):
                 else:
                     s = _msd_sums_direct(x, comp_lags)
                 sums[g] += s.sum(axis=1)
-        counts = {g: int(np.sum(labels == g)) for g in groups}
         pos = np.searchsorted(comp_lags, lags_arr)
         n_orig = (L - lags_arr).astype(np.int64)
         per = {g: sums[g][pos] / (counts[g] * n_orig) for g in groups}
@@ -218,15 +223,25 @@ class StroboscopicMSD(Compute):
         self._species_msd = {g: read_only(v) for g, v in per.items()} if species is not None else {}
         self._lags = read_only(lags_arr)
         self._n_origins = read_only(n_orig)
+        self._use_selection(fr, species, labels, groups, counts)
+        self._window = (n_min, n_max)
+        return self
+
+    def _use_selection(self, fr: Frames, species, labels: np.ndarray, groups: list, counts: dict) -> None:
+        """Keep the frames and particle selection that :meth:`aging` and :meth:`delta2` read."""
         self._frames = fr
         self._labels = labels
         self._groups = groups
         self._counts = counts
-        self._window = (n_min, n_max)
         self._has_species = species is not None
         self._aging_cache = {}
-        self._called_compute = True
-        return self
+
+    def _select(self, frames: Any, species: np.ndarray | None = None, mask: np.ndarray | None = None) -> None:
+        """Only set up the frames and the particle selection (no pass over the frames), for
+        :meth:`_aging` without a :meth:`compute` (what :class:`~taichi_gran.analysis.Activity` needs)."""
+        fr = Frames(frames, self._comps, load_bytes=self._load_bytes)
+        labels, groups, counts = _selection(fr.shape[1], species, mask)
+        self._use_selection(fr, species, labels, groups, counts)
 
     # -- results -----------------------------------------------------------------------------
     @computed_property
@@ -288,7 +303,12 @@ class StroboscopicMSD(Compute):
         Returns:
             (F − m,) array, element n = Δ²(n, m).
         """
-        nf = self.n_frames
+        _ = self.n_frames  # (refuses before compute())
+        return self._aging(m, species)
+
+    def _aging(self, m: int, species: int | None) -> np.ndarray:
+        """:meth:`aging` on the frames and selection set up (by :meth:`compute` or :meth:`_select`)."""
+        nf = self._frames.shape[0]
         key = self._group_key(species)
         m = int(m)
         if not 0 <= m <= nf - 1:

@@ -35,7 +35,8 @@ class OrderParameter(Compute):
         self._rt = RelaxationTime(threshold)
         self._component = component
 
-    def compute(self, frames: Any, mask: np.ndarray | None = None, cycles: Any = None) -> "OrderParameter":
+    def compute(self, frames: Any, mask: np.ndarray | None = None, cycles: Any = None,
+                window: tuple[int, int] | None = None) -> "OrderParameter":
         """Compute OP and τ from stroboscopic frames.
 
         Args:
@@ -44,20 +45,26 @@ class OrderParameter(Compute):
             mask: (N,) bool, particles to include.
             cycles: (F − 1,) the cycle number n of each Δ²(n, 1), in which τ is counted (default
                 0..F−2: one frame per cycle; frames k cycles apart give 0, k, 2k, ...).
+            window: An already resolved window (n_min, n_max) (see :func:`resolve_window`), used
+                instead of the constructor's ``transient`` and ``window``.
 
         Returns:
             self
         """
         act = frames if isinstance(frames, Activity) else Activity(self._component, 1).compute(frames, mask=mask)
         d = np.asarray(act.delta2)
-        n_min, n_max = resolve_window(d.size + 1, self._transient, self._window_len)
+        if window is None:
+            n_min, n_max = resolve_window(d.size + 1, self._transient, self._window_len)
+        else:
+            n_min, n_max = (int(w) for w in window)
+            if not 0 <= n_min < n_max <= d.size:
+                raise AnalysisError(f"window [{n_min}, {n_max}] outside frames 0..{d.size}")
         seg = d[n_min:n_max]
         self._op = float(seg.mean())
         self._op_sem = float(seg.std(ddof=1) / math.sqrt(seg.size)) if seg.size > 1 else float("nan")
         self._rt.compute(d, cycles)
         self._delta2 = act.delta2
         self._win = (n_min, n_max)
-        self._called_compute = True
         return self
 
     @computed_property
@@ -172,7 +179,6 @@ class OrderParameterScan(Compute):
         self._status = tuple(r[3] for r in rows)
         self._lower = read_only(np.array([r[4] for r in rows]))
         self._paths = tuple(r[5] for r in rows)
-        self._called_compute = True
         return self
 
     @computed_property

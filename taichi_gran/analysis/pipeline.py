@@ -65,28 +65,33 @@ def _log_frames(n: int, count: int) -> list[int]:
 
 
 def _structure_factors(run: RunFile, idx: np.ndarray, cyc: np.ndarray, sq_idx: list, k_max: int,
-                       present: list) -> dict:
+                       present: list) -> tuple[dict, tuple[float, float]]:
     """S(0, q_y) of all particles and of each species present, at the stroboscopic frames ``sq_idx``
-    (``idx``: their frame indices in the file, ``cyc``: their cycles); the ``structure_factor`` group."""
+    (``idx``: their frame indices in the file, ``cyc``: their cycles): the ``structure_factor`` group,
+    and (q, S) of the peak of the last frame's S of all particles (NaN without frames)."""
     names = run.species_names
-    sf = StructureFactor(k_max)
+    sf_all, sf = StructureFactor(k_max), StructureFactor(k_max)  # all particles, one species
     sq_all, sq_sp = [], {names[s]: [] for s in present}
     for i in sq_idx:
         p = np.asarray(run.positions[int(idx[i])], dtype=float)
-        sq_all.append(sf.compute(p, run.box).S)
+        sq_all.append(sf_all.compute(p, run.box).S)
         for s in present:
             sq_sp[names[s]].append(sf.compute(p, run.box, run.species == s).S)
-    k = np.arange(1, int(k_max) + 1)
+    k = sf_all.k
+    if sq_idx:
+        q, peak = sf_all.q, (float(sf_all.peak_q), float(sf_all.peak_S))
+    else:  # nothing computed: q = 2πk/L_y as StructureFactor has it
+        q, peak = 2.0 * np.pi * k / float(run.box[1]), (float("nan"), float("nan"))
     empty = np.zeros((0, k.size))
     return {
         "k": k,
-        "q": 2.0 * np.pi * k / run.box[1],
+        "q": q,
         "frame": np.asarray(sq_idx, dtype=np.int64),
         "cycle": (cyc[sq_idx] - cyc[0]).astype(np.int64) if sq_idx else np.zeros(0, np.int64),
         "step": run.step[idx[sq_idx]] if sq_idx else np.zeros(0, np.int64),
         "all": np.asarray(sq_all) if sq_all else empty,
         "species": {nm: (np.asarray(v) if v else empty) for nm, v in sq_sp.items()},
-    }
+    }, peak
 
 
 def compute_analysis(
@@ -143,7 +148,8 @@ def compute_analysis(
             fr, species=run.species, n_min=n_min, n_max=n_max)
         act = Activity(component).compute(msd)
         origins = cyc[: act.delta2.size] - cyc[0]  # the cycle of each Δ²(n, 1)
-        order = OrderParameter(n_min, n_max - n_min, threshold, component).compute(act, cycles=origins)
+        order = OrderParameter(threshold=threshold, component=component).compute(act, cycles=origins,
+                                                                                 window=(n_min, n_max))
         # OP = Δ_s²(1 cycle): only frames one cycle apart have it
         op, op_sem = (order.op, order.op_sem) if cpf == 1 else (float("nan"), float("nan"))
 
@@ -151,14 +157,9 @@ def compute_analysis(
         for i in sq_idx:
             if not 0 <= i < nf:
                 raise AnalysisError(f"sq_frames index {i} outside 0..{nf - 1}")
-        sq = _structure_factors(run, idx, cyc, sq_idx, k_max, present)
+        sq, (sq_peak_q, sq_peak_S) = _structure_factors(run, idx, cyc, sq_idx, k_max, present)
 
         a_all = np.asarray(act.activity)
-        if len(sq["all"]):
-            last = sq["all"][-1]
-            sq_peak_q, sq_peak_S = float(sq["q"][np.argmax(last)]), float(np.max(last))
-        else:
-            sq_peak_q = sq_peak_S = float("nan")
         attrs = {
             "format_version": ANALYSIS_FORMAT,
             "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -312,34 +313,20 @@ def _summary(path: str, res: dict) -> dict:
     return out
 
 
-def analyze_file(
-    path: str | os.PathLike,
-    transient: int | None = None,
-    window: int | None = None,
-    k_max: int = 20,
-    threshold: float = 0.1,
-    component: str = "x",
-    sq_frames: Sequence[int] | None = None,
-    n_sq_frames: int = 6,
-    write: bool = True,
-) -> dict:
+def analyze_file(path: str | os.PathLike, *, write: bool = True, **options) -> dict:
     """Analyse one run file and store the results in its ``/analysis`` group.
 
     Computes Δ_s²(m) (all particles and per species) over the stationary window, Δ²(n, 1)
-    and A(n), OP = Δ_s²(1), τ (Δ²(τ, 1) = threshold) and S(0, q_y) at a few frames (see
-    :func:`compute_analysis` for the arguments). The frames are read with the file open
-    read-only; the file is opened for appending only to replace ``/analysis``.
+    and A(n), OP = Δ_s²(1), τ (Δ²(τ, 1) = threshold) and S(0, q_y) at a few frames. The frames
+    are read with the file open read-only; the file is opened for appending only to replace
+    ``/analysis``.
 
     Args:
         path: The run file.
-        transient: Frames skipped before the stationary window (default: half the run).
-        window: Window length in frames (default: to the end).
-        k_max: Largest k of S(0, q_y = 2πk/L_y).
-        threshold: Δ² value defining τ (paper: 10⁻¹).
-        component: MSD coordinate ('x', as in the paper).
-        sq_frames: Frames where S is computed (default: ``n_sq_frames`` log-spaced).
-        n_sq_frames: See ``sq_frames``.
         write: Store the results (False: only return the summary).
+        **options: The options of :func:`compute_analysis` (``transient``, ``window``, ``k_max``,
+            ``threshold``, ``component``, ``sq_frames``, ``n_sq_frames``, ``chunk_bytes``,
+            ``load_bytes``), passed on as they are.
 
     Returns:
         Summary dict: path, phi, op, op_sem, tau, tau_status, final_activity,
@@ -347,8 +334,7 @@ def analyze_file(
         n_min, n_max, run_status.
     """
     path = os.fspath(path)
-    res = compute_analysis(path, transient=transient, window=window, k_max=k_max, threshold=threshold,
-                           component=component, sq_frames=sq_frames, n_sq_frames=n_sq_frames)
+    res = compute_analysis(path, **options)
     if res["attrs"]["run_status"] == "running":
         warnings.warn(f"{path}: run is still 'running'; analysing the frames written so far", stacklevel=2)
     if write:

@@ -2,6 +2,7 @@
 through the one run-file reader (:class:`~taichi_gran.runfile.RunFile`)."""
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 
@@ -9,10 +10,10 @@ import numpy as np
 
 from ..errors import AnalysisError, RunFileError
 from ..packing import packing_fraction
-from ..runfile import RunFile
+from ..runfile import RunFile, open_run, read_tracers
 
 #: the parameters an analysis of a run file reads (refused if missing, with the name)
-ANALYSIS_PARAMETERS = ("dt", "period", "species_names", "driven")
+ANALYSIS_PARAMETERS = ("dt", "period", "species_names")
 
 
 @dataclass(frozen=True)
@@ -34,7 +35,8 @@ class RunData:
         species_names: Name of each species index.
         driven: (S,) 0/1 per species: feels F0 sin(ωt) ŷ.
         tracers: None, or a dict with ``id`` (K,), ``step`` (S,), ``time`` (S,),
-            ``position`` (S, K, 2) (unwrapped) and ``velocity`` (S, K, 2) where stored.
+            ``position`` (S, K, 2) (unwrapped) and ``velocity`` (S, K, 2) where stored; read
+            from the file on first access (a property, not a constructor argument).
         status: The root ``status`` attribute (``running``, ``complete``, ``failed: ...``).
         scene_yaml: The fully resolved scene (YAML text), '' if absent.
     """
@@ -52,9 +54,18 @@ class RunData:
     steps_per_frame: int | None
     species_names: list
     driven: np.ndarray
-    tracers: dict | None
     status: str
     scene_yaml: str
+
+    @functools.cached_property
+    def tracers(self) -> dict | None:
+        """The tracer samples (see the class docstring), read from the file on first access.
+
+        Raises:
+            RunFileError: the file cannot be read now, or its tracer data are damaged.
+        """
+        with open_run(self.path) as h:
+            return read_tracers(h, self.path)
 
     @property
     def n_frames(self) -> int:
@@ -87,15 +98,20 @@ class RunData:
         return self.species_names.index(name)
 
 
-def check_analysable(run: RunFile) -> None:
+def check_analysable(run: RunFile, extra: tuple = ()) -> None:
     """Refuse a run file without frames, or without a parameter the analysis reads.
 
+    Args:
+        run: The open run file.
+        extra: Parameters required besides ``ANALYSIS_PARAMETERS`` (what the caller also reads).
+
     Raises:
-        RunFileError: the file has no (recorded) frames yet, or lacks one of ``ANALYSIS_PARAMETERS``.
+        RunFileError: the file has no (recorded) frames yet, or lacks one of ``ANALYSIS_PARAMETERS``
+            or ``extra``.
     """
     if run.n_frames == 0:
         raise RunFileError(f"{run.path}: has no frames yet (run status {run.status!r})")
-    for key in ANALYSIS_PARAMETERS:
+    for key in ANALYSIS_PARAMETERS + tuple(extra):
         run.parameter(key)
 
 
@@ -107,14 +123,14 @@ def read_run(path: str | os.PathLike, load_frames: bool = True) -> RunData:
         load_frames: Load the (F, N, 2) frames into memory (``False``: only their shape).
 
     Returns:
-        A :class:`RunData` of the frames the writer recorded.
+        A :class:`RunData` of the frames the writer recorded (its tracers are read on first access).
 
     Raises:
         RunFileError: The file is missing, not HDF5, not a run file (the message names what is
             missing), damaged, or has no frames (an :class:`~taichi_gran.errors.AnalysisError` too).
     """
     with RunFile(path) as run:
-        check_analysable(run)
+        check_analysable(run, ("driven",))
         frames = np.asarray(run.positions[: run.n_frames], dtype=float) if load_frames else None
         return RunData(
             path=run.path,
@@ -130,7 +146,6 @@ def read_run(path: str | os.PathLike, load_frames: bool = True) -> RunData:
             steps_per_frame=run.steps_per_frame,
             species_names=run.species_names,
             driven=run.driven,
-            tracers=run.tracers(),
             status=run.status,
             scene_yaml=run.scene_yaml,
         )

@@ -71,7 +71,6 @@ class StructureFactor(Compute):
             S[f] = (rho.real**2 + rho.imag**2) / ns
         self._q, self._n = read_only(q), ns
         self._S = read_only(S[0] if single else S)
-        self._called_compute = True
         return self
 
     @property

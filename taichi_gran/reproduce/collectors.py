@@ -31,9 +31,10 @@ def _scene_of(path: Path) -> dict:
 def _stored_scene(path: str, mtime_ns: int) -> dict:
     import yaml
 
-    from ..analysis import read_run
+    from ..runfile import RunFile
 
-    return yaml.safe_load(read_run(path, load_frames=False).scene_yaml)
+    with RunFile(path) as run:  # only the scene: no frames or tracers read
+        return yaml.safe_load(run.scene_yaml)
 
 
 def activity_table(path: Path) -> tuple[dict, dict]:

@@ -10,7 +10,7 @@ see :mod:`taichi_gran.errors`. What a file promises: ``docs/run-files.md``.
 """
 from ..errors import RunFileError, RunWriteError
 from .checkpoint import checkpoint_groups, read_checkpoint
-from .layout import (FIELD_SHAPES, FRAME_DATASETS, FRAME_FIELDS, LEGACY_TRACERS, REQUIRED, SCHEMA, TRACERS, UNITS,
+from .layout import (FIELD_SHAPES, FRAME_FIELDS, LEGACY_TRACERS, REQUIRED, SCHEMA, TRACERS, UNITS,
                      TracerDatasets, frame_datasets, frame_fields, tracer_datasets)
 from .reader import (CheckedDataset, Frame, RunFile, checked_read, decoded, missing_field, open_run, read_frame,
                      read_tracers, recorded_frames)
@@ -20,7 +20,7 @@ from .writer import (CHECKSUM, COMPRESSED, FRAME_OVERHEAD, RESERVE_BYTES, TRACER
 __all__ = [
     "RunFileError", "RunWriteError",
     # layout
-    "SCHEMA", "REQUIRED", "FRAME_FIELDS", "FIELD_SHAPES", "UNITS", "TRACERS", "LEGACY_TRACERS", "FRAME_DATASETS",
+    "SCHEMA", "REQUIRED", "FRAME_FIELDS", "FIELD_SHAPES", "UNITS", "TRACERS", "LEGACY_TRACERS",
     "frame_fields", "frame_datasets", "TracerDatasets", "tracer_datasets",
     # writing
     "RunWriter", "run_file_path", "author_name", "free_bytes", "state_bytes", "frame_bytes", "CHECKSUM",

@@ -27,8 +27,6 @@ UNITS = {"position": "d", "velocity": "d T-1", "angular_velocity": "T-1", "time"
 #: H5MD particles group of the tracer samples (this writer) and the group of the previous writer
 TRACERS = "particles/tracers"
 LEGACY_TRACERS = "observables/tracers"
-#: the step, time and value datasets of every frame field
-FRAME_DATASETS = tuple(f"particles/all/{g}/{d}" for g in FRAME_FIELDS for d in ("step", "time", "value"))
 
 
 def frame_fields(h: h5py.File) -> tuple[str, ...]:

@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from ..errors import RunFileError, failure_cause
-from .layout import REQUIRED, frame_datasets, frame_fields, tracer_datasets
+from .layout import FIELD_SHAPES, REQUIRED, frame_datasets, frame_fields, tracer_datasets
 
 #: "no default": :meth:`RunFile.parameter` then requires the attribute
 _MISSING = object()
@@ -138,12 +138,18 @@ def missing_field(path, h: h5py.File, field: str, needed_for: str) -> str:
             f"needed for {needed_for}; run the scene with {field} in output.fields")
 
 
-def read_tracers(h: h5py.File, path=None) -> dict | None:
+def read_tracers(h: h5py.File, path=None, first_step: int | None = None, velocity: bool = True) -> dict | None:
     """The tracer samples of a run file (either layout) as arrays, cut to the recorded samples.
+
+    Args:
+        h: the open run file; ``path`` its name for messages.
+        first_step: keep only the samples from the first one at or after this step (the steps
+            increase), and read no others; None: all.
+        velocity: read the velocities (where stored).
 
     Returns:
         None, or a dict with ``id`` (K,), ``step`` (S,), ``time`` (S,), ``position`` (S, K, 2)
-        (unwrapped) and ``velocity`` (S, K, 2) where stored.
+        (unwrapped) and ``velocity`` (S, K, 2) where stored (and asked for).
 
     Raises:
         RunFileError: damaged tracer data.
@@ -157,11 +163,14 @@ def read_tracers(h: h5py.File, path=None) -> dict | None:
     def read(ds, selection):
         return np.asarray(CheckedDataset(ds, path)[selection])
 
-    out = {"id": read(t.id, ()), "step": read(t.step, slice(ns)), "position": read(t.position, slice(ns))}
+    step = read(t.step, slice(ns))
+    first = 0 if first_step is None else int(np.searchsorted(step, first_step, side="left"))
+    keep = slice(first, ns)
+    out = {"id": read(t.id, ()), "step": step[first:], "position": read(t.position, keep)}
     if t.time is not None:
-        out["time"] = read(t.time, slice(ns))
-    if t.velocity is not None:
-        out["velocity"] = read(t.velocity, slice(ns))
+        out["time"] = read(t.time, keep)
+    if velocity and t.velocity is not None:
+        out["velocity"] = read(t.velocity, keep)
     return out
 
 
@@ -243,10 +252,9 @@ class RunFile:
                 f"{self.radius.shape}, species {self.species.shape}, box/edges {self.box.shape}; expected "
                 f"(F, N, 2), (N,), (N,), (2,)")
         self.n = int(n)
-        step, time = self.h5[part + "position/step"], self.h5[part + "position/time"]
-        # a run being written may have one dataset a frame ahead of another: only frames all of them hold,
-        # and of those only the ones the writer recorded
-        self.n_frames = min(pos.shape[0], step.shape[0], time.shape[0], recorded_frames(self.h5, self.path))
+        # a run being written may have one dataset a frame ahead of another: recorded_frames counts only
+        # frames all of them hold, and of those only the ones the writer recorded
+        self.n_frames = recorded_frames(self.h5, self.path)
         self.step = np.asarray(self.read(part + "position/step", slice(self.n_frames)), dtype=np.int64)
         self.time = np.asarray(self.read(part + "position/time", slice(self.n_frames)), dtype=np.float64)
         self.fields = frame_fields(self.h5)
@@ -275,13 +283,19 @@ class RunFile:
         """The (F', N, ...) values of a frame field (``velocity``, ``angular_velocity``, ``position``).
 
         Raises:
-            RunFileError: the run did not store that field (``output.fields``); the message says
-                what needed it (``needed_for``).
+            RunFileError: the run did not store that field (``output.fields``), or its values do not
+                cover the :attr:`n_frames` frames of the run's N particles; the message says what
+                needed it (``needed_for``).
         """
         key = f"particles/all/{field}/value"
         if field not in self.fields or key not in self.h5:
             raise RunFileError(missing_field(self.path, self.h5, field, needed_for))
-        return self.dataset(key)
+        ds = self.dataset(key)
+        need = (self.n, *FIELD_SHAPES.get(field, ds.shape[2:]))
+        if ds.shape[0] < self.n_frames or ds.shape[1:] != need:
+            raise RunFileError(f"{self.path}: /{key} has shape {ds.shape}; need "
+                               f"({self.n_frames}+, {', '.join(map(str, need))}) for {needed_for}")
+        return ds
 
     def frame(self, index: int) -> Frame:
         """Frame ``index`` (negative counts from the end) with every field the run stores at its step.
@@ -312,9 +326,9 @@ class RunFile:
             return None
         return np.asarray(self.read(group + "value", index), dtype=np.float64)
 
-    def tracers(self) -> dict | None:
+    def tracers(self, first_step: int | None = None, velocity: bool = True) -> dict | None:
         """The tracer samples as arrays (see :func:`read_tracers`), or None."""
-        return read_tracers(self.h5, self.path)
+        return read_tracers(self.h5, self.path, first_step=first_step, velocity=velocity)
 
     # ------------------------------------------------------------------ parameters (read once)
     def parameter(self, key: str, default: Any = _MISSING) -> Any:

@@ -353,15 +353,20 @@ class RunWriter:
             groups += [(g, "samples") for g in tracers.sample_groups]
         return groups
 
+    @staticmethod
+    def _cut(group: h5py.Group, keep: int) -> None:
+        """Cut the datasets of a frame or sample group (all but ``id``) to their first ``keep`` entries."""
+        for name, ds in group.items():
+            if name != "id" and isinstance(ds, h5py.Dataset) and ds.shape[0] > keep:
+                ds.resize(keep, axis=0)
+
     def _truncate_after(self, step: int) -> None:
         """Drop frames and tracer samples written after ``step`` (a resume from an older checkpoint)."""
         h = self.h5
         for g, kind in self._sample_groups():
             steps = g["step"][...]
             keep = int(np.searchsorted(steps, step, side="right"))
-            for name, ds in g.items():
-                if name != "id" and isinstance(ds, h5py.Dataset) and ds.shape[0] > keep:
-                    ds.resize(keep, axis=0)
+            self._cut(g, keep)
             if g.name == "/particles/all/position" and "frames_written" in h.attrs:
                 h.attrs["frames_written"] = keep
                 h.attrs["last_frame_step"] = int(steps[keep - 1]) if keep else -1
@@ -379,9 +384,7 @@ class RunWriter:
             if recorded[kind] is None:  # a file of an older writer: nothing recorded to go back to
                 continue
             keep = int(recorded[kind])
-            for name, ds in g.items():
-                if name != "id" and isinstance(ds, h5py.Dataset) and ds.shape[0] > keep:
-                    ds.resize(keep, axis=0)
+            self._cut(g, keep)
 
     @staticmethod
     def _append(ds, values):
