@@ -21,6 +21,8 @@ from typing import Any, Callable
 
 import yaml
 
+from .skin import chosen_skin
+
 
 class SceneError(ValueError):
     """A scene file or scene dictionary is invalid (message names key, value, allowed)."""
@@ -107,9 +109,11 @@ INTEGRATION = {
                       "'velocity_verlet' (LAMMPS nve/sphere order), 'euler' (semi-implicit Euler) or "
                       "'explicit_euler' (forward Euler, for stability comparisons)"),
     "precision": Key(str, "float64", lambda s: s in ("float64", "float32"), "'float64' or 'float32'"),
-    "skin": Key(FLOAT, 0.3, _pos, "> 0 (Verlet skin, in units of d)"),
+    "skin": Key(FLOAT, None, _pos, "> 0 (Verlet skin, in units of d), or null: chosen for the run from the drive's "
+                "excursion and dt (taichi_gran/skin.py)", nullable=True),
     "neighbor_capacity": Key(int, None, _pos, "a positive integer, or null for a geometric bound", nullable=True),
-    "dt_safety": Key(FLOAT, 0.1, lambda x: 0 < x <= 1, "0 < dt_safety <= 1 (fraction of the stability limit)"),
+    "dt_safety": Key(FLOAT, 0.8, lambda x: 0 < x <= 1, "0 < dt_safety <= 1 (fraction of the analytic stability "
+                     "limit refused above; the measured limits are >= 0.89 x the analytic one)"),
     "allow_unstable_dt": Key(bool, False),
     "max_overlap": Key(FLOAT, 0.5, lambda x: 0 < x < 2, "0 < max_overlap < 2 (fraction of the smaller radius)"),
     "resort_every": Key(int, 100, _nonneg, "an integer >= 0 (frames between spatial re-sorts; 0 = never)"),
@@ -305,6 +309,8 @@ def _cross_checks(s: dict, errors: list[str]) -> None:
                           "use 'serial' for one thread")
     if s["contact"]["kt"] is None:
         s["contact"]["kt"] = 2.0 / 7.0 * s["contact"]["kn"]
+    if s["integration"]["skin"] is None:
+        s["integration"]["skin"] = chosen_skin(s)
     if s["plate"] is not None and s["plate"]["kt"] is None:
         s["plate"]["kt"] = 2.0 / 7.0 * s["plate"]["kn"]
     if s["system"]["box"] is not None:

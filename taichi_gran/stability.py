@@ -2,9 +2,18 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 from .scene import Scene, SceneError, radius_range
 from .state import sphere_mass
+
+
+#: The largest Δt at which the paper's observables were checked against Δt = 0.001 (docs/dt-frontier.md).
+VALIDATED_DT = 0.004
+
+
+class DtNotValidated(UserWarning):
+    """A stable Δt above the largest one validated on the paper's observables."""
 
 
 def stability_limits(scene: Scene) -> dict[str, float]:
@@ -70,6 +79,9 @@ def checked_dt_limit(scene: Scene) -> float:
     Raises:
         SceneError: a plate that cannot hold its particles at rest, a limit that is not a usable
             number, or Δt above ``dt_safety`` × the limit (unless ``integration.allow_unstable_dt``).
+
+    Warns:
+        DtNotValidated: a stable Δt above :data:`VALIDATED_DT`.
     """
     integ = scene["integration"]
     lim = stability_limits(scene)
@@ -84,6 +96,11 @@ def checked_dt_limit(scene: Scene) -> float:
     term, limit = min(lim.items(), key=lambda kv: kv[1])
     if integ["dt"] > integ["dt_safety"] * limit and not integ["allow_unstable_dt"]:
         raise SceneError(
-            f"integration.dt = {integ['dt']:g}: above dt_safety ({integ['dt_safety']:g}) x the stability "
-            f"limit {limit:.4g} set by {term}; lower dt, or set integration.allow_unstable_dt: true")
+            f"integration.dt = {integ['dt']:g}: unstable or too close to the stability limit {limit:.4g} set by "
+            f"{term} (refused above dt_safety = {integ['dt_safety']:g} x the limit; measured limits lie at "
+            f"0.89-1.02 x it, benchmarks/stability.csv); lower dt, or set integration.allow_unstable_dt: true")
+    if integ["dt"] > VALIDATED_DT * (1 + 1e-9):
+        warnings.warn(f"integration.dt = {integ['dt']:g} is stable (limit {limit:.4g}) but above {VALIDATED_DT:g}, "
+                      f"the largest dt whose results on the paper's observables were checked against dt = 0.001 "
+                      f"(docs/dt-frontier.md has the table per observable)", DtNotValidated, stacklevel=3)
     return limit

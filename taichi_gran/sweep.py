@@ -323,8 +323,18 @@ def _same_run(stored: dict, scene_data: dict) -> bool:
         stored = resolve(stored, "stored scene")
     except SceneError:
         return False
-    strip = lambda d: {k: v for k, v in d.items() if k != "engine"}  # noqa: E731
-    return strip(stored) == strip(scene_data)
+    return _trajectory_keys(stored) == _trajectory_keys(scene_data)
+
+
+#: Integration keys that only decide whether a Δt is accepted, never the trajectory.
+_ACCEPTANCE_KEYS = ("dt_safety", "allow_unstable_dt")
+
+
+def _trajectory_keys(data: dict) -> dict:
+    """The scene without what cannot change the run: the engine and the Δt acceptance keys."""
+    out = {k: v for k, v in data.items() if k != "engine"}
+    out["integration"] = {k: v for k, v in data["integration"].items() if k not in _ACCEPTANCE_KEYS}
+    return out
 
 
 def _existing_status(path: Path, scene_data: dict, cycles: int) -> tuple[str, str | None]:
