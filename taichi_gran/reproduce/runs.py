@@ -46,6 +46,32 @@ FIG_RUNS: dict[str, list[Runs]] = {
     "claim7": [Runs("viscous_gaussian_stripes", "claim7"), Runs("surface_low_omega_stripes", "claim7")],
 }
 FIG_RUNS["fig10"] = FIG_RUNS["fig9"]
+
+# The stripe map (REPRODUCTION.md claim 5): the excursion A = F0/(ω √(γ_v² + m²ω²)) scanned by F0 and by ω, at four
+# φ, for the two readings of the paper's drag (γ_v on every disk, or m γ_v: 26.18 on the small, 71.84 on the large
+# disks). ω = 8π needs Δt = 0.0025 (a whole number of steps per period). Order: cheapest and most telling first.
+_PI = 3.141592653589793
+STRIPE_MAP_RUNS = [
+    Runs("stripe_map", "stripe_map/omega_2pi", {"drive.F0": [50, 100, 150, 200, 250],
+                                                "system.phi": [0.70, 0.75, 0.775, 0.80]}),
+    Runs("stripe_map", "stripe_map/omega_4pi", {"drive.omega": [4 * _PI], "drive.F0": [100, 200, 250],
+                                                "system.phi": [0.775]}),
+    Runs("stripe_map", "stripe_map/omega_8pi", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
+                                                "drive.F0": [200, 250], "system.phi": [0.775]}),
+    Runs("stripe_map", "stripe_map/mass_drag", {"species.small.drag": [26.18], "species.large.drag": [71.84],
+                                                "drive.F0": [50, 100, 150, 200], "system.phi": [0.75, 0.775, 0.80]}),
+    Runs("stripe_map", "stripe_map/omega_pi", {"drive.omega": [_PI], "drive.F0": [50, 100, 150, 200],
+                                               "system.phi": [0.75, 0.775, 0.80]}),
+]
+# The φ* scan (REPRODUCTION.md claim 6): F0 = 1.5, 2, 3 μ_s m_s g (μ_s m_s g = 0.5236) over φ = 0.74-0.83, and
+# F0 = 1 μ_s m_s g (the sliding threshold of a lone small disk) at two φ.
+PHI_STAR_RUNS = [
+    Runs("phi_star_scan", "phi_star/scan", {"drive.F0": [0.785398, 1.047198, 1.570796],
+                                            "system.phi": [0.74, 0.76, 0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
+    Runs("phi_star_scan", "phi_star/F0_1", {"drive.F0": [0.523599], "system.phi": [0.78, 0.83]}),
+]
+FIG_RUNS["stripe-map"] = STRIPE_MAP_RUNS
+FIG_RUNS["phi-star"] = PHI_STAR_RUNS
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "claim7")
 
 
