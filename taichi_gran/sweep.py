@@ -326,14 +326,16 @@ def _same_run(stored: dict, scene_data: dict) -> bool:
     return _trajectory_keys(stored) == _trajectory_keys(scene_data)
 
 
-#: Integration keys that only decide whether a Δt is accepted, never the trajectory.
-_ACCEPTANCE_KEYS = ("dt_safety", "allow_unstable_dt")
+#: Integration keys that do not make another run: the Δt acceptance keys (never the trajectory) and the
+#: performance knobs (the skin, the history table's capacity, the re-sort interval) that, like the engine,
+#: change the trajectory in round-off only. A resumed run keeps its own file's values, so it stays bit-identical.
+_NOT_THE_RUN = ("dt_safety", "allow_unstable_dt", "skin", "neighbor_capacity", "resort_every")
 
 
 def _trajectory_keys(data: dict) -> dict:
-    """The scene without what cannot change the run: the engine and the Δt acceptance keys."""
+    """The scene without what does not make another run (the engine and :data:`_NOT_THE_RUN`)."""
     out = {k: v for k, v in data.items() if k != "engine"}
-    out["integration"] = {k: v for k, v in data["integration"].items() if k not in _ACCEPTANCE_KEYS}
+    out["integration"] = {k: v for k, v in data["integration"].items() if k not in _NOT_THE_RUN}
     return out
 
 
