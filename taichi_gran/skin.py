@@ -2,9 +2,11 @@
 
 The list is rebuilt when some disk has moved more than skin/2 since the last build. In these
 oscillation-driven systems the disks' motion within a cycle is dominated by the drive's excursion,
-so the number of rebuilds per cycle is set by the skin and the excursion, not by Δt: measured at
-φ = 0.775, μ = 1, γ_v = 50 (``docs/dt-frontier.md``), rebuilds per cycle ≈ 4 X / s, with X the
-peak-to-peak free excursion of a driven disk,
+so the number of rebuilds per cycle is set by the skin and the excursion, not by Δt: a disk travelling X each
+half-cycle triggers a rebuild every s/2 of travel, ⌊2X/s⌋ − 1 to ⌊2X/s⌋ times per half-cycle
+(``tests/test_skin.py``), ≈ 4 X / s per cycle — also what the dense system does (measured at φ = 0.775, μ = 1,
+γ_v = 50: 8.9 a cycle at F0 = 100, s = 0.3, 4X/s = 8.5; ``docs/dt-frontier.md``) — with X the peak-to-peak
+free excursion of a driven disk,
 
     X = 2 F0 / (ω √(γ_v² + m² ω²))     (γ_v = 0: the free mass, 2 F0/(m ω²)).
 

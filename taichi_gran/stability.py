@@ -99,7 +99,7 @@ def checked_dt_limit(scene: Scene) -> float:
             f"integration.dt = {integ['dt']:g}: unstable or too close to the stability limit {limit:.4g} set by "
             f"{term} (refused above dt_safety = {integ['dt_safety']:g} x the limit; measured limits lie at "
             f"0.89-1.02 x it, benchmarks/stability.csv); lower dt, or set integration.allow_unstable_dt: true")
-    if integ["dt"] > VALIDATED_DT * (1 + 1e-9):
+    if VALIDATED_DT * (1 + 1e-9) < integ["dt"] <= integ["dt_safety"] * limit:
         warnings.warn(f"integration.dt = {integ['dt']:g} is stable (limit {limit:.4g}) but above {VALIDATED_DT:g}, "
                       f"the largest dt whose results on the paper's observables were checked against dt = 0.001 "
                       f"(docs/dt-frontier.md has the table per observable)", DtNotValidated, stacklevel=3)

@@ -182,10 +182,26 @@ def test_nan_is_reported_as_non_finite(scene_factory, sim_factory):
 
 
 def test_unstable_dt_refused_with_clear_message():
-    """Δt above dt_safety × the analytic limit (here contact with drag, Δt²ω₀² + 2Δt(γ_v/m + γ_n) < 4) is refused."""
-    _, scene = lammps_scene("mu1", dt=0.01)
-    with pytest.raises(SceneError, match=r"integration.dt = 0.01: .*stability limit 0.01584 set by contact \+ damping"):
+    """Δt above dt_safety (0.8) × the analytic limit (here contact with drag, Δt²ω₀² + 2Δt(γ_v/m + γ_n) < 4,
+    0.01584; measured 0.0161) is refused; Δt = 1/75 (a whole number of steps per period) is 0.84 × the limit,
+    just below the 0.89-1.02 band where measured limits fall."""
+    _, scene = lammps_scene("mu1", dt=1 / 75)
+    with pytest.raises(SceneError, match=r"integration.dt = 0.0133333: unstable or too close to the stability limit "
+                                         r"0.01584 set by contact \+ damping"):
         Simulation(scene)
+
+
+def test_stable_dt_above_the_validated_one_warns_and_runs():
+    """Δt = 0.01 is stable here (0.63 × the limit): it runs without blowing up, with a warning that names the
+    frontier table instead of calling it unstable."""
+    from taichi_gran.stability import DtNotValidated
+
+    _, scene = lammps_scene("mu1", dt=0.01)
+    with pytest.warns(DtNotValidated, match=r"is stable .*docs/dt-frontier\.md") as rec:
+        sim = Simulation(scene)
+    assert not any("unstable" in str(w.message) for w in rec)
+    sim.advance(2000)
+    assert np.all(np.isfinite(sim.state.v))
 
 
 @pytest.mark.lammps

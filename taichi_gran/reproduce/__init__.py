@@ -28,11 +28,11 @@ from __future__ import annotations
 from .cli import add_parser
 from .collectors import (CYCLE_FRAMES, activity_table, loop_summary, msd_table, stripe_series,
                          structure_factor_tables, tracer_table)
-from .driver import make_figure, reproduce
-from .figures import FIGURE_CLASSES, Figure
-from .runs import (FIG_RUNS, FIGURES, QUICK_CYCLES, QUICK_N, Runs, ensure_runs, ensure_single, quick_scene,
+from .driver import FIGURE_CLASSES, make_figure, reproduce
+from .figures import Figure
+from .runs import (CAMPAIGNS, FIG_RUNS, FIGURES, QUICK_CYCLES, QUICK_N, Runs, ensure_runs, ensure_single, quick_scene,
                    run_paths, shipped_scene)
 from .tables import fit_slope, local_slope, log_indices, read_table, write_table
 
-__all__ = ["FIGURES", "FIG_RUNS", "reproduce", "make_figure", "shipped_scene", "quick_scene", "write_table",
+__all__ = ["FIGURES", "CAMPAIGNS", "FIG_RUNS", "FIGURE_CLASSES", "reproduce", "make_figure", "shipped_scene", "quick_scene", "write_table",
            "read_table", "log_indices", "local_slope", "fit_slope"]

@@ -10,8 +10,13 @@ from typing import Callable
 
 from ..scene import SceneError
 from ..sweep import _jsonable as jsonable  # NaN/inf -> null, numpy -> Python: the sweep's summaries do the same
-from .figures import FIGURE_CLASSES, _axes
-from .runs import FIG_RUNS, FIGURES, ensure_runs
+from .figures import FIGURE_CLASSES as PAPER_FIGURES, Figure, _axes
+from .phi_star import PhiStar
+from .runs import CAMPAIGNS, FIG_RUNS, FIGURES, ensure_runs, existing_runs
+from .stripe_map import StripeMap
+
+#: Every target: the paper's figures and the searches.
+FIGURE_CLASSES: dict[str, type[Figure]] = {**PAPER_FIGURES, PhiStar.name: PhiStar, StripeMap.name: StripeMap}
 from .tables import read_table, write_table
 
 log = logging.getLogger(__name__)
@@ -45,17 +50,18 @@ def make_figure(name: str, runs: dict[str, list[Path]], figures_dir: Path, quick
 
 
 def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figures: str | os.PathLike = "renders",
-              quick: bool = False, workers: int = 2, replot: bool = False,
+              quick: bool = False, workers: int = 2, replot: bool = False, run: bool = True,
               report: Callable[[str], None] | None = None) -> list[Path]:
     """Run (or continue, or skip) what ``figs`` need, then write their CSVs, summaries and PNGs.
 
     Args:
-        figs: figure names (``FIGURES``) or ``["all"]``.
+        figs: figure names (``FIGURES``, ``CAMPAIGNS``) or ``["all"]`` (the figures, not the campaigns).
         out: folder of the run files (per figure sub-folders).
         figures: folder of the figure outputs (``<figures>/<fig>/``).
         quick: small systems and few cycles (``QUICK_N``, ``QUICK_CYCLES``).
         workers: Dask local-cluster workers for the series.
         replot: only redraw the PNGs from the CSVs already written.
+        run: False: analyse the run files that exist now (unfinished ones at the cycles reached), run nothing.
 
     Returns:
         the PNG files written.
@@ -63,7 +69,7 @@ def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figure
     names = list(FIGURES) if figs == ["all"] or "all" in figs else list(dict.fromkeys(figs))
     bad = [f for f in names if f not in FIGURE_CLASSES]
     if bad:
-        raise SceneError(f"figure {bad[0]!r}: unknown; allowed are {', '.join(FIGURES)} or all")
+        raise SceneError(f"figure {bad[0]!r}: unknown; allowed are {', '.join(FIGURES + CAMPAIGNS)} or all")
     if not isinstance(workers, int) or workers < 1:
         raise SceneError(f"--workers = {workers!r}: must be an integer >= 1")
     out, figures = Path(out), Path(figures)
@@ -74,6 +80,8 @@ def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figure
         for name in names:
             if replot:
                 runs = {}
+            elif not run:
+                runs = existing_runs(FIG_RUNS[name], out, quick)
             else:
                 specs = FIG_RUNS[name]
                 if client is None and any(s.settings for s in specs):

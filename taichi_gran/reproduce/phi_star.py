@@ -17,6 +17,7 @@ at which φ* = 0.80 is interpolated linearly in F0 between the two scanned drive
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -27,6 +28,18 @@ MU_S_M_S_G = 4.0 / 3.0 * math.pi * 0.5**3 * 1.0 * 1.0  # μ_s m_s g of the paper
 ACTIVE_A = 0.05  # ⟨A⟩ late at or above: active (the scans give either ≳ 0.3 or ≲ 10⁻³; docs in the class)
 TAU_THRESHOLDS = (0.1, 0.01)
 PHI_STAR_TARGET = 0.80
+
+
+def _status(path) -> str:
+    """The run file's status, or why it cannot be read now (being written by the campaign, damaged)."""
+    from ..errors import RunFileError
+    from ..runfile import RunFile
+
+    try:
+        with RunFile(path) as run:
+            return run.status
+    except RunFileError as e:
+        return f"not readable now ({str(e).splitlines()[0][:120]})"
 
 
 def full_activity(path) -> tuple[np.ndarray, np.ndarray]:
@@ -78,8 +91,12 @@ class PhiStar(Figure):
     def collect(self):
         cols = {k: [] for k in ("F0", "F0_over_mu_m_g", "phi", "seed", "cycles", "A_late", "active", "op",
                                 "tau_A_0.1", "tau_A_0.1_reached", "tau_A_0.01", "tau_A_0.01_reached")}
-        curves = {}
+        curves, pending = {}, []
         for p in self._runs():
+            status = _status(p)
+            if status != "complete":  # 1000 cycles are cheap: only finished runs enter the scan
+                pending.append(f"{Path(p).name}: {status}")
+                continue
             d = _scene_of(p)
             a, d2 = full_activity(p)
             n = a.size
@@ -112,6 +129,7 @@ class PhiStar(Figure):
             info["per_F0"][f"{f:g}"] = {"phi_star": ps, "half_width": hw, "how": how}
         info["F0_at_phi_star_0.80"] = _crossing(np.asarray(star["F0_over_mu_m_g"]), np.asarray(star["phi_star"]))
         info["runs"] = int(cols["phi"].size)
+        info["pending"] = pending
         star = {k: np.asarray(v) for k, v in star.items()}
         return {"scan": cols, "phi_star": star, **curves}, info
 

@@ -72,6 +72,8 @@ PHI_STAR_RUNS = [
 ]
 FIG_RUNS["stripe-map"] = STRIPE_MAP_RUNS
 FIG_RUNS["phi-star"] = PHI_STAR_RUNS
+#: The searches (days of runs on 2 cores): named on their own, never part of ``all``.
+CAMPAIGNS = ("phi-star", "stripe-map")
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "claim7")
 
 
@@ -138,6 +140,15 @@ def run_paths(spec: Runs, out: Path, quick: bool) -> tuple[Scene, list[tuple[str
     if not spec.settings:
         return base, [(base["name"], base, folder / f"{base['name']}.h5")]
     return base, [(label, sc, folder / f"{label}.h5") for label, sc in expand_grid(base, spec.settings)]
+
+
+def existing_runs(specs: list[Runs], out: Path, quick: bool) -> dict[str, list[Path]]:
+    """folder → the run files of ``specs`` that exist now, finished or not (``reproduce --no-run``)."""
+    done: dict[str, list[Path]] = {}
+    for spec in specs:
+        _, runs = run_paths(spec, out, quick)
+        done.setdefault(spec.folder, []).extend(p for _, _, p in runs if p.exists())
+    return done
 
 
 def ensure_runs(specs: list[Runs], out: Path, quick: bool, workers: int, client=None) -> dict[str, list[Path]]:
