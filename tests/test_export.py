@@ -8,7 +8,7 @@ import yaml
 
 from taichi_gran import Scene, Simulation
 from taichi_gran.cli import main
-from taichi_gran.loops import contact_pairs
+from taichi_gran.analysis.loops import contact_pairs
 from taichi_gran.export import ExportError, export_run, wrap
 from taichi_gran.lammps_io import read_data
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from taichi_gran.loops import CycleLoops, contact_pairs
+from taichi_gran.analysis.loops import CycleLoops, contact_pairs
 
 FPC = 64
 
@@ -51,7 +51,7 @@ def test_sample_cycles_continues_the_run(tmp_path):
     uninterrupted run (same dynamics, frames only more often)."""
     from taichi_gran import Scene, Simulation
     from taichi_gran.analysis import read_run
-    from taichi_gran.loops import sample_cycles
+    from taichi_gran.analysis.loops import sample_cycles
 
     scene = Scene.from_dict({"name": "loops", "system": {"n": 60, "phi": 0.8, "seed": 2},
                              "contact": {"mu": 1.0}, "output": {"cycles": 2}})

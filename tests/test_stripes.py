@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from taichi_gran.stripes import StripeOrder, StructureFactor2D
+from taichi_gran.analysis.stripes import StripeOrder, StructureFactor2D
 
 M = 48  # a 48 x 48 square lattice of unit spacing in a 48 x 48 box
 

@@ -13,7 +13,9 @@ Quantities (x_i is the coordinate of particle i perpendicular to the driving, by
 * Eq. (2), the activity A(n) = Δ²(n, 1) / Δ²(0, 1) (:class:`Activity`);
 * the order parameter OP = Δ_s²(1) and the relaxation time τ, Δ²(τ, 1) = 10⁻¹
   (:class:`RelaxationTime`, :class:`OrderParameter`, :class:`OrderParameterScan` for OP(φ), τ(φ));
-* the directional structure factor S(q_x = 0, q_y) of Fig. 7 (:class:`StructureFactor`).
+* the directional structure factor S(q_x = 0, q_y) of Fig. 7 (:class:`StructureFactor`), the 2D map
+  and the stripe order Ψ, a of the driven species (:class:`StructureFactor2D`, :class:`StripeOrder`);
+* the intra-cycle loops of Figs. 2, 3 (:class:`CycleLoops`, from finely sampled cycles, :func:`sample_cycles`).
 
 The classes follow freud's style: parameters go to the constructor, ``compute(...)`` returns
 ``self``, results are read-only properties. Why not freud itself (measured against freud 3.4):
@@ -38,7 +40,8 @@ computes everything and stores it in the file's ``/analysis`` group (:func:`load
 it back).
 
 Modules: :mod:`.msd` (Eq. 1), :mod:`.activity` (Eq. 2, τ), :mod:`.order` (OP, Fig. 10),
-:mod:`.structure` (Fig. 7), :mod:`.rundata` (a run in memory), :mod:`.pipeline` (the whole
+:mod:`.structure` (Fig. 7), :mod:`.stripes` (the 2D S(q) and stripe order), :mod:`.loops` (intra-cycle
+loops), :mod:`.rundata` (a run in memory), :mod:`.pipeline` (the whole
 file and its ``/analysis`` group); :mod:`._compute` is the pattern they share.
 """
 from __future__ import annotations
@@ -50,7 +53,9 @@ from .msd import StroboscopicMSD, resolve_window
 from .order import OrderParameter, OrderParameterScan
 from .pipeline import ANALYSIS_FORMAT, analyze_file, compute_analysis, load_analysis, write_analysis
 from .rundata import RunData, read_run
+from .loops import CycleLoops, contact_pairs, sample_cycles
 from .structure import StructureFactor
+from .stripes import StripeOrder, StructureFactor2D
 
 __all__ = [
     "AnalysisError",
@@ -63,6 +68,11 @@ __all__ = [
     "OrderParameter",
     "OrderParameterScan",
     "StructureFactor",
+    "StructureFactor2D",
+    "StripeOrder",
+    "CycleLoops",
+    "sample_cycles",
+    "contact_pairs",
     "resolve_window",
     "compute_analysis",
     "write_analysis",

@@ -71,7 +71,7 @@ def msd_table(path: Path, transient: int | None = None) -> tuple[dict, dict]:
 def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
     """Stripe order Ψ, anisotropy and S peaks of the driven species at log-spaced cycles."""
     from ..analysis import read_run
-    from ..stripes import StripeOrder
+    from ..analysis.stripes import StripeOrder
 
     run = read_run(path, load_frames=False)  # checks the frames against the writer's record
     nf = run.frames_shape[0]
@@ -98,7 +98,7 @@ def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
 def structure_factor_tables(path: Path, frames: list[int], k_max: int = 20) -> tuple[dict, dict]:
     """S(0, q_y) of the driven species at ``frames`` and the 2D S(q) maps (low q)."""
     from ..analysis import StructureFactor, read_run
-    from ..stripes import StructureFactor2D
+    from ..analysis.stripes import StructureFactor2D
 
     run = read_run(path, load_frames=False)
     driven = np.asarray(run.driven)[run.species].astype(bool)
@@ -121,7 +121,7 @@ def structure_factor_tables(path: Path, frames: list[int], k_max: int = 20) -> t
 def _ensure_cycle_sample(run_path: Path, quick: bool) -> Path:
     """The finely sampled last cycle of a run (a file beside it; made once)."""
     from ..analysis import read_run
-    from ..loops import sample_cycles
+    from ..analysis.loops import sample_cycles
 
     out = run_path.with_name(run_path.stem + "__cycle.h5")
     fpc = 20 if quick else CYCLE_FRAMES
@@ -144,7 +144,7 @@ def _last_step(path: Path) -> int:
 def loop_summary(run_path: Path, quick: bool) -> tuple[dict, dict]:
     """Loop areas, closure and persistent contacts of the run's last cycle, per species."""
     from ..analysis import read_run
-    from ..loops import CycleLoops
+    from ..analysis.loops import CycleLoops
 
     cyc = read_run(_ensure_cycle_sample(run_path, quick))
     fpc = cyc.frames_shape[0] - 1

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis._compute import Compute, computed_property
+from ._compute import Compute, computed_property
 
 __all__ = ["sample_cycles", "CycleLoops", "contact_pairs"]
 
@@ -38,7 +38,7 @@ def sample_cycles(run_path: str | os.PathLike, out: str | os.PathLike, cycles: i
     Returns:
         Path: ``out``.
     """
-    from .simulation import Simulation
+    from ..simulation import Simulation
 
     sim = Simulation.from_checkpoint(run_path)
     spc = sim.scene.steps_per_cycle
@@ -58,7 +58,7 @@ def contact_pairs(positions: np.ndarray, radius: np.ndarray, box) -> set[tuple[i
     The pair search is packing's own (:func:`~taichi_gran.packing.pairs_within` on positions
     wrapped by :func:`~taichi_gran.packing.wrap_positions`, which guards np.mod's round-up to L).
     """
-    from .packing import pairs_within, wrap_positions
+    from ..packing import pairs_within, wrap_positions
 
     L = np.asarray(box, dtype=np.float64)
     r = np.asarray(radius, dtype=np.float64)

@@ -25,7 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .analysis._compute import Compute, computed_property, read_only  # the analysis classes' pattern
+from ._compute import Compute, computed_property, read_only  # the analysis classes' pattern
 
 __all__ = ["StructureFactor2D", "StripeOrder"]
 
