@@ -15,6 +15,9 @@ Quantities (x_i is the coordinate of particle i perpendicular to the driving, by
   (:class:`RelaxationTime`, :class:`OrderParameter`, :class:`OrderParameterScan` for OP(φ), τ(φ));
 * the directional structure factor S(q_x = 0, q_y) of Fig. 7 (:class:`StructureFactor`), the 2D map
   and the stripe order Ψ, a of the driven species (:class:`StructureFactor2D`, :class:`StripeOrder`);
+* the composition order of the mixture, S_cc(q), a1, Q2, ℓ, slab band/lane parameters and the
+  classifier into absorbing / mixed / isotropic domains / bands ⊥ drive / lanes ∥ drive
+  (:class:`CompositionStructureFactor`, :class:`DemixingOrder`, :func:`classify`, :func:`classify_seeds`);
 * the intra-cycle loops of Figs. 2, 3 (:class:`CycleLoops`, from finely sampled cycles, :func:`sample_cycles`).
 
 The classes follow freud's style: parameters go to the constructor, ``compute(...)`` returns
@@ -40,8 +43,8 @@ computes everything and stores it in the file's ``/analysis`` group (:func:`load
 it back).
 
 Modules: :mod:`.msd` (Eq. 1), :mod:`.activity` (Eq. 2, τ), :mod:`.order` (OP, Fig. 10),
-:mod:`.structure` (Fig. 7), :mod:`.stripes` (the 2D S(q) and stripe order), :mod:`.loops` (intra-cycle
-loops), :mod:`.rundata` (a run in memory), :mod:`.pipeline` (the whole
+:mod:`.structure` (Fig. 7), :mod:`.stripes` (the 2D S(q) and stripe order), :mod:`.demixing` (composition
+order and the stripe classifier), :mod:`.loops` (intra-cycle loops), :mod:`.rundata` (a run in memory), :mod:`.pipeline` (the whole
 file and its ``/analysis`` group); :mod:`._compute` is the pattern they share.
 """
 from __future__ import annotations
@@ -53,6 +56,7 @@ from .msd import StroboscopicMSD, resolve_window
 from .order import OrderParameter, OrderParameterScan
 from .pipeline import ANALYSIS_FORMAT, analyze_file, compute_analysis, load_analysis, write_analysis
 from .rundata import RunData, read_run
+from .demixing import CompositionStructureFactor, DemixingOrder, classify, classify_seeds, mixed_peak_threshold
 from .loops import CycleLoops, contact_pairs, sample_cycles
 from .structure import StructureFactor
 from .stripes import StripeOrder, StructureFactor2D
@@ -70,6 +74,11 @@ __all__ = [
     "StructureFactor",
     "StructureFactor2D",
     "StripeOrder",
+    "CompositionStructureFactor",
+    "DemixingOrder",
+    "classify",
+    "classify_seeds",
+    "mixed_peak_threshold",
     "CycleLoops",
     "sample_cycles",
     "contact_pairs",
