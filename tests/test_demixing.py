@@ -187,7 +187,6 @@ def test_a_rectangular_box(tall):
     box = (L / np.sqrt(2), L * np.sqrt(2)) if tall else (L * np.sqrt(2), L / np.sqrt(2))
     nx, ny = (35, 70) if tall else (70, 35)
     pos = jittered_lattice(11, nx, ny, box)
-    long_axis = 1 if tall else 0
     # bands along x with two periods over L_y; lanes along y with the same wavelength
     k_y, k_x = (4, 2) if tall else (2, 4)
     bands = DemixingOrder().compute(pos, box, stripes(pos, k_y, 1, box))
@@ -197,7 +196,6 @@ def test_a_rectangular_box(tall):
     assert bands.q1 == pytest.approx(lanes.q1)  # the same wavelength is compared on both axes
     assert bands.q1 == pytest.approx(2 * np.pi * 2 / min(box))
     assert bands.wavelength_ratio == pytest.approx(1 / k_y) and lanes.wavelength_ratio == pytest.approx(1 / k_x)
-    assert long_axis == int(np.argmax(box))
     mixed = DemixingOrder().compute(pos, box, half_driven(3, len(pos)))
     assert classify(mixed, ACTIVE) == "mixed"
 
