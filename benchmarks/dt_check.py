@@ -31,7 +31,8 @@ def observables(path: Path) -> dict[str, float]:
            "A late (last 20 %)": float(np.mean(a[int(0.8 * n):])), "OP = <D2(n,1)> 2nd half": float(np.mean(d2[n // 2:]))}
     driven = np.asarray(run.driven)[run.species].astype(bool)
     dm = DemixingOrder().compute(run.frames[-1], run.box, driven)
-    out.update({"a1": dm.a1, "Q2": dm.Q2, "ell": dm.ell, "S_cc peak": dm.peak})
+    out.update({"a1": dm.a1, "Q2": dm.Q2, "domain size": dm.domain_size, "S_cc peak": dm.peak,
+                "slab anisotropy": dm.slab_anisotropy})
     return out
 
 
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
             if run.status != "complete":
                 continue
             sc = yaml.safe_load(run.scene_yaml)
-            key = (folder, sc["system"]["phi"], sc["drive"]["F0"], sc["drive"]["omega"])
+            key = (sc["name"].split("__")[0], sc["system"]["phi"], sc["drive"]["F0"], sc["drive"]["omega"])
             groups[key][sc["integration"]["dt"]].append(observables(p))
     report = []
     for key, by_dt in groups.items():

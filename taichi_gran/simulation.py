@@ -17,6 +17,7 @@ import yaml
 
 from ._taichi import ensure_init
 from .engine import Engine, make_engine, structure_of
+from .engine.status import Err
 from .initial import check_box, initial_state
 from .run_control import CheckpointSchedule, RunInterrupted, StopSignals
 from .runfile import RunWriter, open_run, recorded_frames
@@ -113,8 +114,13 @@ class Simulation:
             return
         pid = int(self.state.tag[status.error_particle])
         what = status.describe(self.engine.model.v_max, self.engine.model.max_overlap)
-        raise SimulationError(f"step {status.error_step}: {what} at particle id {pid}; the run is unstable "
-                              f"(dt = {self.dt:g}, stability limit {self.dt_limit:.4g})")
+        if status.error == Err.OVERLAP and self.dt <= self.scene["integration"]["dt_safety"] * self.dt_limit:
+            # a stable Δt: the contacts are too soft for the forces (e.g. F0/k_n near the disks' size)
+            why = (f"the contacts are too soft for the forces (integration.max_overlap; raise contact.kn or lower "
+                   f"drive.F0; dt = {self.dt:g} is stable, limit {self.dt_limit:.4g})")
+        else:
+            why = f"the run is unstable (dt = {self.dt:g}, stability limit {self.dt_limit:.4g})"
+        raise SimulationError(f"step {status.error_step}: {what} at particle id {pid}; {why}")
 
     def reorder(self, order: np.ndarray) -> None:
         """Renumber the particles (new internal index k holds old particle ``order[k]``), keeping

@@ -87,7 +87,7 @@ def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figure
                 if client is None and any(s.settings for s in specs):
                     client = _local_client(workers)
                 report(f"{name}: runs in {out}")
-                runs = ensure_runs(specs, out, quick, workers, client)
+                runs = ensure_runs(specs, out, quick, workers, client, strict=name not in CAMPAIGNS)
             png = make_figure(name, runs, figures, quick=quick, replot=replot)
             report(f"{name}: wrote {png}")
             pngs.append(png)

@@ -151,8 +151,12 @@ def existing_runs(specs: list[Runs], out: Path, quick: bool) -> dict[str, list[P
     return done
 
 
-def ensure_runs(specs: list[Runs], out: Path, quick: bool, workers: int, client=None) -> dict[str, list[Path]]:
-    """Make every run of ``specs`` complete; returns folder → run files (sweep order)."""
+def ensure_runs(specs: list[Runs], out: Path, quick: bool, workers: int, client=None,
+                strict: bool = True) -> dict[str, list[Path]]:
+    """Make every run of ``specs`` complete; returns folder → run files (sweep order).
+
+    ``strict=False`` (the searches): a point that fails (e.g. on the overlap limit) is a result, not an error;
+    it is logged and its file kept for the figure to report."""
     from ..sweep import run_sweep
 
     done: dict[str, list[Path]] = {}
@@ -164,7 +168,9 @@ def ensure_runs(specs: list[Runs], out: Path, quick: bool, workers: int, client=
             summaries = run_sweep(base, spec.settings, out_dir=out / spec.folder, n_workers=workers,
                                   client=client, analyze=False)
             bad = [s for s in summaries if s["status"] != "complete"]
-            if bad:
+            for s in bad if not strict else []:
+                log.warning("%s: %s", s["label"], s["status"])
+            if bad and strict:
                 raise SceneError(f"sweep {spec.scene} in {out / spec.folder}: {len(bad)} point(s) did not complete; "
                                  f"first: {bad[0]['label']}: {bad[0]['status']}")
         done.setdefault(spec.folder, []).extend(p for _, _, p in runs)

@@ -23,8 +23,11 @@ from ..skin import drive_excursion
 from .collectors import _scene_of
 from .figures import Figure
 
-CLASS_MARKERS = {"absorbing": "x", "mixed": ".", "isotropic domains": "o", "bands": "s", "lanes": "D"}
+CLASS_MARKERS = {"absorbing": "x", "mixed": ".", "isotropic domains": "o", "bands": "s", "lanes": "D",
+                 "overlap limit": "v"}
+OVERLAP_LIMIT = "overlap limit"  # a run stopped by integration.max_overlap: the contacts too soft for the drive
 END_FRACTION = 0.1  # A_end: the mean activity over the last 10 % of the cycles run (at least 10)
+MIN_CYCLES = 10  # a run is classified once it has this many cycles (--quick runs 12)
 TREND_FRAMES = 8  # log-spaced frames at which the domain size ℓ(n) is followed
 
 
@@ -47,13 +50,17 @@ def run_row(path: Path) -> dict | None:
     sc = _scene_of(path)
     frames = run.frames
     n = frames.shape[0] - 1
-    if n < 20:
-        return None
+    failed = run.status.startswith("failed")
+    if n < (1 if failed else MIN_CYCLES):
+        if not failed:
+            return None
+        frames = np.concatenate([frames, frames[-1:]])  # stopped in its first cycle: classified by its status
+        n = 1
     act = np.asarray(Activity().compute(frames).activity)
     a_end = float(np.mean(act[-max(10, int(END_FRACTION * act.size)):]))
     driven = np.asarray(run.driven)[run.species].astype(bool)
     dm = DemixingOrder().compute(frames[-1], run.box, driven)
-    trend = np.unique(np.round(np.logspace(1, math.log10(n), TREND_FRAMES)).astype(int))
+    trend = np.unique(np.round(np.logspace(0, math.log10(n), TREND_FRAMES)).astype(int)) if n > 1 else np.array([1])
     ell = [DemixingOrder().compute(frames[k], run.box, driven).domain_size for k in trend]
     half = DemixingOrder().compute(frames[n // 2], run.box, driven)
     omega = sc["drive"]["omega"]
@@ -61,10 +68,12 @@ def run_row(path: Path) -> dict | None:
            "f": omega / (2 * math.pi), "phi": sc["system"]["phi"], "excursion": drive_excursion(sc) / 2,
            "seed": sc["system"]["seed"], "N": int(frames.shape[1]), "Lx": float(run.box[0]), "Ly": float(run.box[1]),
            "dt": sc["integration"]["dt"], "cycles": n, "target": sc["output"]["cycles"], "status": run.status,
-           "class": classify(dm, a_end), "A_end": a_end, "A_100": float(act[100]) if act.size > 100 else float("nan")}
+           "class": OVERLAP_LIMIT if run.status.startswith("failed") and "overlap" in run.status else classify(dm, a_end),
+           "A_end": a_end, "A_100": float(act[100]) if act.size > 100 else float("nan")}
     row.update({k: v for k, v in dm.summary().items() if k not in ("mean_label", "slab_baseline", "q1")})
     row["ell_over_L"] = dm.domain_size / float(min(run.box))
-    row["ell_growth"] = math.log(dm.domain_size / half.domain_size) / math.log(n / (n // 2))  # d ln ℓ/d ln n
+    # d ln ℓ / d ln n over the second half of the run: > 0 while the domains still coarsen
+    row["ell_growth"] = math.log(dm.domain_size / half.domain_size) / math.log(2) if n >= 2 else float("nan")
     row["ell_trend"] = ";".join(f"{k}:{v:.3g}" for k, v in zip(trend, ell))
     return row
 
@@ -95,7 +104,10 @@ class StripeMap(Figure):
         pt = {k: [] for k in ("drag", "F0", "omega", "f", "phi", "excursion", "N", "seeds", "min_cycles", "class",
                                "seed_classes", "a1_mean", "Q2_mean", "peak_mean", "ell_over_L_mean")}
         for key, rs in sorted(points.items()):
-            cls = classify_seeds([r["class"] for r in rs], [r["wavelength_ratio"] for r in rs])
+            if any(r["class"] == OVERLAP_LIMIT for r in rs):
+                cls = OVERLAP_LIMIT
+            else:
+                cls = classify_seeds([r["class"] for r in rs], [r["wavelength_ratio"] for r in rs])
             for k in ("drag", "F0", "omega", "f", "phi", "excursion", "N"):
                 pt[k].append(rs[0][k])
             pt["seeds"].append(len(rs))
