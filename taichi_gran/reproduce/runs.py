@@ -69,6 +69,11 @@ PHI_STAR_RUNS = [
     Runs("phi_star_scan", "phi_star/scan", {"drive.F0": [0.785398, 1.047198, 1.570796],
                                             "system.phi": [0.74, 0.76, 0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
     Runs("phi_star_scan", "phi_star/F0_1", {"drive.F0": [0.523599], "system.phi": [0.78, 0.83]}),
+    # added after the first scan: phi* = 0.76 at F0 = 4, 0.785 at F0 = 3, above 0.80 at F0 = 2
+    Runs("phi_star_scan", "phi_star/F0_2.5", {"drive.F0": [1.308997],
+                                              "system.phi": [0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
+    # F0 = 4 (Figs. 9, 10 at dt = 0.001: phi* = 0.76) again at the scan's dt
+    Runs("phi_star_scan", "phi_star/F0_4", {"drive.F0": [2.094395], "system.phi": [0.74, 0.75, 0.76, 0.77, 0.78]}),
 ]
 FIG_RUNS["stripe-map"] = STRIPE_MAP_RUNS
 FIG_RUNS["phi-star"] = PHI_STAR_RUNS
