@@ -11,12 +11,14 @@ from typing import Callable
 from ..scene import SceneError
 from ..sweep import _jsonable as jsonable  # NaN/inf -> null, numpy -> Python: the sweep's summaries do the same
 from .figures import FIGURE_CLASSES as PAPER_FIGURES, Figure, _axes
+from .fig4_long import Fig4Long
 from .phi_star import PhiStar
 from .runs import CAMPAIGNS, FIG_RUNS, FIGURES, ensure_runs, existing_runs
 from .stripe_map import StripeMap
 
 #: Every target: the paper's figures and the searches.
-FIGURE_CLASSES: dict[str, type[Figure]] = {**PAPER_FIGURES, PhiStar.name: PhiStar, StripeMap.name: StripeMap}
+FIGURE_CLASSES: dict[str, type[Figure]] = {**PAPER_FIGURES, PhiStar.name: PhiStar, Fig4Long.name: Fig4Long,
+                                               StripeMap.name: StripeMap}
 from .tables import read_table, write_table
 
 log = logging.getLogger(__name__)

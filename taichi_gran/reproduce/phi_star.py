@@ -4,7 +4,8 @@ The paper puts the absorbing transition of the surface system at φ* ≈ 0.80 an
 F0 = 4 μ_s m_s g has it at ≈ 0.76. This figure scans F0 × φ (``PHI_STAR_RUNS``) and reads, for every run,
 
 * the activity A(n) = Δ²(n, 1)/Δ²(0, 1) over **every** cycle (not the log-spaced CSV grid), its late mean
-  ⟨A⟩ over the last 20 % of the run, and whether the run is active (⟨A⟩ ≥ ``ACTIVE_A``) or absorbing;
+  ⟨A⟩ over the last 20 % of the run and its log-log slope over the last decade, and whether the run is active —
+  ⟨A⟩ ≥ ``ACTIVE_A`` on a plateau (slope > ``PLATEAU_SLOPE``) — or absorbing (still decaying, or already tiny);
 * OP = Δ²(n, 1) averaged over the second half of the run, in d²;
 * τ at two thresholds of the activity, A(τ) = 0.1 (our reading of the paper's Δ²(τ, 1) = 10⁻¹, which no run of
   this system reaches in d²) and A(τ) = 0.01, so that the reader sees how much the choice matters: the first cycle
@@ -25,7 +26,8 @@ from .collectors import _scene_of
 from .figures import Figure
 
 MU_S_M_S_G = 4.0 / 3.0 * math.pi * 0.5**3 * 1.0 * 1.0  # μ_s m_s g of the paper's small disk (μ_s = 1, ρ = g = 1)
-ACTIVE_A = 0.05  # ⟨A⟩ late at or above: active (the scans give either ≳ 0.3 or ≲ 10⁻³; docs in the class)
+ACTIVE_A = 0.05  # ⟨A⟩ over the last 20 % at or above this, and
+PLATEAU_SLOPE = -0.25  # d log A / d log n over the last decade above this: active (a plateau, not a slow decay)
 TAU_THRESHOLDS = (0.1, 0.01)
 PHI_STAR_TARGET = 0.80
 
@@ -48,6 +50,15 @@ def full_activity(path) -> tuple[np.ndarray, np.ndarray]:
 
     act = Activity().compute(read_run(path).frames)
     return np.asarray(act.activity), np.asarray(act.delta2)
+
+
+def late_slope(a: np.ndarray) -> float:
+    """d log A / d log n fitted over the last decade of cycles (n from N/10 to N; A ≤ 0 entries left out)."""
+    n = np.arange(a.size)
+    sel = (n >= max(1, a.size // 10)) & (a > 0)
+    if np.count_nonzero(sel) < 3:
+        return float("nan")
+    return float(np.polyfit(np.log(n[sel]), np.log(a[sel]), 1)[0])
 
 
 def first_below(a: np.ndarray, threshold: float) -> tuple[float, bool]:
@@ -83,15 +94,15 @@ def transition(phis: np.ndarray, active: np.ndarray) -> tuple[float, float, str]
 
 class PhiStar(Figure):
     name, title = "phi-star", "Claim 6: where is phi*? The surface system's transition against F0"
-    panels = (2, 2)
+    panels = (2, 3)
 
     def _runs(self):
         return [p for folder, paths in sorted(self.runs.items()) if folder.startswith("phi_star") for p in paths]
 
     def collect(self):
-        cols = {k: [] for k in ("F0", "F0_over_mu_m_g", "phi", "seed", "cycles", "A_late", "active", "op",
+        cols = {k: [] for k in ("F0", "F0_over_mu_m_g", "phi", "seed", "cycles", "A_late", "A_slope_last_decade", "active", "op",
                                 "tau_A_0.1", "tau_A_0.1_reached", "tau_A_0.01", "tau_A_0.01_reached")}
-        curves, pending = {}, []
+        curves, pending = {k: [] for k in ("F0_over_mu_m_g", "phi", "seed", "n", "A")}, []
         for p in self._runs():
             status = _status(p)
             if status != "complete":  # 1000 cycles are cheap: only finished runs enter the scan
@@ -107,18 +118,22 @@ class PhiStar(Figure):
             cols["seed"].append(seed)
             cols["cycles"].append(n)
             cols["A_late"].append(float(np.mean(a[int(0.8 * n):])))
-            cols["active"].append(int(cols["A_late"][-1] >= ACTIVE_A))
+            cols["A_slope_last_decade"].append(late_slope(a))
+            cols["active"].append(int(cols["A_late"][-1] >= ACTIVE_A and cols["A_slope_last_decade"][-1] > PLATEAU_SLOPE))
             cols["op"].append(float(np.mean(d2[n // 2:])))
             for thr in TAU_THRESHOLDS:
                 tau, ok = first_below(a, thr)
                 cols[f"tau_A_{thr:g}"].append(tau)
                 cols[f"tau_A_{thr:g}_reached"].append(int(ok))
             idx = np.unique(np.round(np.logspace(0, math.log10(max(n - 1, 1)), 60)).astype(int))
-            curves[f"activity_F0_{cols['F0_over_mu_m_g'][-1]:g}_phi_{phi:g}_seed_{seed}"] = {"n": idx, "A": a[idx]}
+            for k, v in (("F0_over_mu_m_g", cols["F0_over_mu_m_g"][-1]), ("phi", phi), ("seed", seed)):
+                curves[k].extend([v] * idx.size)
+            curves["n"].extend(idx.tolist())
+            curves["A"].extend(a[idx].tolist())
         order = np.lexsort((cols["seed"], cols["phi"], cols["F0"]))
         cols = {k: np.asarray(v)[order] for k, v in cols.items()}
         star = {"F0_over_mu_m_g": [], "phi_star": [], "half_width": [], "how": []}
-        info = {"active_threshold_A": ACTIVE_A, "per_F0": {}}
+        info = {"active_threshold_A": ACTIVE_A, "plateau_slope": PLATEAU_SLOPE, "per_F0": {}}
         for f in np.unique(cols["F0_over_mu_m_g"]):
             sel = cols["F0_over_mu_m_g"] == f
             ps, hw, how = transition(cols["phi"][sel], cols["active"][sel] > 0)
@@ -131,7 +146,11 @@ class PhiStar(Figure):
         info["runs"] = int(cols["phi"].size)
         info["pending"] = pending
         star = {k: np.asarray(v) for k, v in star.items()}
-        return {"scan": cols, "phi_star": star, **curves}, info
+        focus = _focus_F0(star)
+        info["focus_F0_over_mu_m_g"] = focus
+        if focus is not None:
+            info["tau_growth_fits"] = tau_fits(cols, focus, float(star["phi_star"][star["F0_over_mu_m_g"] == focus][0]))
+        return {"scan": cols, "phi_star": star, "activity": {k: np.asarray(v) for k, v in curves.items()}}, info
 
     def draw(self, t, fig):
         from matplotlib import colormaps
@@ -155,10 +174,56 @@ class PhiStar(Figure):
         ax[0, 1].set(xlabel="φ", ylabel="⟨A⟩, last 20 %", title="(b) late activity (dotted: active threshold)")
         ax[1, 0].set(xlabel="φ", ylabel="τ  [cycles]", title="(c) τ: squares A = 0.1, triangles A = 0.01")
         ok = np.isfinite(s["phi_star"])
+        focus = _focus_F0(s)
+        if focus is not None:
+            act = t["activity"]
+            sel = act["F0_over_mu_m_g"] == focus
+            phis = np.unique(act["phi"][sel])
+            for k, ph in enumerate(phis):
+                for seed in np.unique(act["seed"][sel & (act["phi"] == ph)]):
+                    m = sel & (act["phi"] == ph) & (act["seed"] == seed)
+                    ax[0, 2].loglog(act["n"][m], np.maximum(act["A"][m], 1e-12), ls="-" if seed == 1 else "--",
+                                    color=colormaps["viridis"](k / max(len(phis) - 1, 1)),
+                                    label=f"φ = {ph:g}" if seed == 1 else None)
+            ax[0, 2].set(xlabel="cycle n", ylabel="A(n)", title=f"(e) A(n) at F0 = {focus:g} μ_s m_s g")
+            ax[0, 2].legend(fontsize=6, ncol=2)
+            sel = (c["F0_over_mu_m_g"] == focus) & (c["tau_A_0.1_reached"] > 0)
+            ax[1, 2].semilogy(c["phi"][sel], c["tau_A_0.1"][sel], "ks", label="τ: A(τ) = 0.1")
+            ax[1, 2].set(xlabel="φ", ylabel="τ  [cycles]", title=f"(f) τ below φ* at F0 = {focus:g}")
+            ax[1, 2].legend(fontsize=7)
         ax[1, 1].errorbar(s["F0_over_mu_m_g"][ok], s["phi_star"][ok], yerr=s["half_width"][ok], fmt="ko-", capsize=3)
         ax[1, 1].axhline(PHI_STAR_TARGET, color="r", ls="--", lw=0.8, label="paper: φ* ≈ 0.80")
         ax[1, 1].set(xlabel="F0 / μ_s m_s g", ylabel="φ*", title="(d) transition φ*(F0)")
         ax[1, 1].legend(fontsize=7)
+
+
+def _focus_F0(star: dict) -> float | None:
+    """The scanned F0 whose φ* lies nearest the paper's 0.80 (None when no F0 brackets a transition)."""
+    ok = np.isfinite(np.asarray(star["phi_star"], dtype=float))
+    if not np.any(ok):
+        return None
+    f0, ps = np.asarray(star["F0_over_mu_m_g"])[ok], np.asarray(star["phi_star"], dtype=float)[ok]
+    return float(f0[np.argmin(np.abs(ps - PHI_STAR_TARGET))])
+
+
+def tau_fits(cols: dict, f0: float, phi_star: float) -> dict:
+    """τ(φ) below φ* at drive f0: a power law τ = a (φ* − φ)^−ν and an exponential τ = b exp(φ/φ₀), fitted
+    by least squares in log τ (the runs where A(τ) = 0.1 was reached); each with its rms residual in log₁₀ τ."""
+    sel = (cols["F0_over_mu_m_g"] == f0) & (cols["tau_A_0.1_reached"] > 0) & (cols["phi"] < phi_star)
+    phi, tau = cols["phi"][sel].astype(float), cols["tau_A_0.1"][sel].astype(float)
+    out = {"points": int(phi.size), "phi_star": phi_star}
+    if np.unique(phi).size < 3:
+        out["note"] = "fewer than 3 distinct phi below phi* with tau reached: no fit"
+        return out
+    lt = np.log10(tau)
+    for name, x in (("power_law", np.log10(phi_star - phi)), ("exponential", phi)):
+        coef = np.polyfit(x, lt, 1)
+        res = lt - np.polyval(coef, x)
+        rms = float(np.sqrt(np.mean(res**2)))
+        out[name] = ({"nu": float(-coef[0]), "log10_a": float(coef[1]), "rms_log10_residual": rms}
+                     if name == "power_law" else
+                     {"phi0": float(1 / (coef[0] * math.log(10))), "log10_b": float(coef[1]), "rms_log10_residual": rms})
+    return out
 
 
 def _crossing(f0: np.ndarray, phi_star: np.ndarray) -> float | None:

@@ -75,10 +75,21 @@ PHI_STAR_RUNS = [
     # F0 = 4 (Figs. 9, 10 at dt = 0.001: phi* = 0.76) again at the scan's dt
     Runs("phi_star_scan", "phi_star/F0_4", {"drive.F0": [2.094395], "system.phi": [0.74, 0.75, 0.76, 0.77, 0.78]}),
 ]
+# Claim 3 (Fig. 4): the fluid's terminal diffusion (10⁴ cycles at Δt = 0.004, after a Δt check of Δ_s²(m) at the
+# series' lowest and highest F0), and the passive disks' rests against their drag γ_v (Fig. 4b).
+FIG4_LONG_RUNS = [
+    Runs("surface_fig4_long", "fig4_long/dt_check", {"drive.F0": [1.047198, 4.18879], "output.cycles": [2500],
+                                                     "system.seed": [1, 2]}),
+    Runs("surface_fig4_long", "fig4_long/long"),
+    Runs("surface_fig4_phi0825", "fig4_long/rest", {"drive.F0": [1.047198, 4.18879],
+                                                    "species.large.drag": [5.0, 20.0, 50.0],
+                                                    "output.cycles": [300]}),
+]
+FIG_RUNS["fig4-long"] = FIG4_LONG_RUNS
 FIG_RUNS["stripe-map"] = STRIPE_MAP_RUNS
 FIG_RUNS["phi-star"] = PHI_STAR_RUNS
 #: The searches (days of runs on 2 cores): named on their own, never part of ``all``.
-CAMPAIGNS = ("phi-star", "stripe-map")
+CAMPAIGNS = ("phi-star", "fig4-long", "stripe-map")
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "claim7")
 
 
@@ -134,6 +145,11 @@ def ensure_single(scene: Scene, path: Path, progress: bool = False) -> Path:
     return path
 
 
+def spec_settings(spec: Runs, quick: bool) -> dict:
+    """The sweep settings of ``spec``; ``--quick`` drops a swept ``output.cycles`` (its runs are QUICK_CYCLES long)."""
+    return {k: v for k, v in spec.settings.items() if not (quick and k == "output.cycles")}
+
+
 def run_paths(spec: Runs, out: Path, quick: bool) -> tuple[Scene, list[tuple[str, Scene, Path]]]:
     """The base scene and the (label, scene, path) of each run of ``spec``."""
     from ..sweep import expand_grid
@@ -142,9 +158,10 @@ def run_paths(spec: Runs, out: Path, quick: bool) -> tuple[Scene, list[tuple[str
     if quick:
         base = quick_scene(base)
     folder = out / spec.folder
-    if not spec.settings:
+    settings = spec_settings(spec, quick)
+    if not settings:
         return base, [(base["name"], base, folder / f"{base['name']}.h5")]
-    return base, [(label, sc, folder / f"{label}.h5") for label, sc in expand_grid(base, spec.settings)]
+    return base, [(label, sc, folder / f"{label}.h5") for label, sc in expand_grid(base, settings)]
 
 
 def existing_runs(specs: list[Runs], out: Path, quick: bool) -> dict[str, list[Path]]:
@@ -167,10 +184,10 @@ def ensure_runs(specs: list[Runs], out: Path, quick: bool, workers: int, client=
     done: dict[str, list[Path]] = {}
     for spec in specs:
         base, runs = run_paths(spec, out, quick)
-        if not spec.settings:
+        if not spec_settings(spec, quick):
             ensure_single(base, runs[0][2])
         else:
-            summaries = run_sweep(base, spec.settings, out_dir=out / spec.folder, n_workers=workers,
+            summaries = run_sweep(base, spec_settings(spec, quick), out_dir=out / spec.folder, n_workers=workers,
                                   client=client, analyze=False)
             bad = [s for s in summaries if s["status"] != "complete"]
             for s in bad if not strict else []:
