@@ -69,8 +69,11 @@ def msd_table(path: Path, transient: int | None = None) -> tuple[dict, dict]:
 
 
 def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
-    """Stripe order Ψ, anisotropy and S peaks of the driven species at log-spaced cycles."""
-    from ..analysis import read_run
+    """Stripe order Ψ, anisotropy and S peaks of the driven species at log-spaced cycles, and the composition
+    measures of :class:`~taichi_gran.analysis.demixing.DemixingOrder` (a1, Q2, ℓ, S_cc peak, slab anisotropy)
+    with the classifier's verdict at the last frame (the activity over the last 10 % of the cycles)."""
+    from ..analysis import Activity, read_run
+    from ..analysis.demixing import DemixingOrder, classify
     from ..analysis.stripes import StripeOrder
 
     run = read_run(path, load_frames=False)  # checks the frames against the writer's record
@@ -79,20 +82,28 @@ def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
     frames = np.unique(np.concatenate([[0], frames[frames < nf], [nf - 1]]))
     driven = np.asarray(run.driven)[run.species].astype(bool)
     ratio, anis, sy, sx, qpk = [], [], [], [], []
+    comp = {k: [] for k in ("a1", "Q2", "domain_size", "peak", "slab_anisotropy")}
     with open_run(path) as h:
         for f in frames:
-            so = StripeOrder().compute(checked_read(h, _POSITIONS, int(f), path), run.box, driven)
+            pos = checked_read(h, _POSITIONS, int(f), path)
+            so = StripeOrder().compute(pos, run.box, driven)
             ratio.append(so.ratio)
             anis.append(so.anisotropy)
             sy.append(so.s_y.max())
             sx.append(so.s_x.max())
             qpk.append(so.peak_qy)
+            dm = DemixingOrder().compute(pos, run.box, driven)
+            for k in comp:
+                comp[k].append(getattr(dm, k))
+    act = np.asarray(Activity().compute(read_run(path).frames).activity)
+    a_end = float(np.mean(act[-max(10, act.size // 10):]))
     cyc = run.step[frames] * run.dt / run.period
     f0 = np.full(len(frames), float(_scene_of(path)["drive"]["F0"]))
     table = {"cycle": cyc, "ratio": ratio, "anisotropy": anis, "S_y_peak": sy, "S_x_peak": sx, "peak_qy": qpk,
-             "F0": f0}
+             "F0": f0, **{f"comp_{k}": v for k, v in comp.items()}}
     return table, {"final_ratio": float(ratio[-1]), "final_anisotropy": float(anis[-1]),
-                   "max_ratio": float(np.max(ratio)), "final_cycle": float(cyc[-1])}
+                   "max_ratio": float(np.max(ratio)), "final_cycle": float(cyc[-1]),
+                   "class": classify(dm, a_end), "A_end": a_end, "final_composition": dm.summary()}
 
 
 def structure_factor_tables(path: Path, frames: list[int], k_max: int = 20) -> tuple[dict, dict]:

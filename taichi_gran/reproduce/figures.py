@@ -386,7 +386,7 @@ class Fig10(Figure):
 
 class Claim7(Figure):
     name, title = "claim7", "Claim 7: stripes with Gaussian radii; surface system at lower omega"
-    panels = (1, 1)
+    panels = (1, 2)
 
     def collect(self):
         from ..render import render_run
@@ -408,6 +408,14 @@ class Claim7(Figure):
         ax[0, 0].axhline(1, color="gray", lw=0.8)
         ax[0, 0].set(xlabel="cycle n", ylabel="Ψ = max S(0,q_y) / max S(q_x,0)", title="stripe order")
         ax[0, 0].legend(fontsize=7)
+        for j, (k, o) in enumerate(t.items()):
+            if "comp_Q2" in o:
+                ax[0, 1].semilogx(o["cycle"][1:], o["comp_Q2"][1:], "o-", color=f"C{j}", label=f"Q2, {k[13:]}")
+                ax[0, 1].semilogx(o["cycle"][1:], o["comp_a1"][1:], "s--", color=f"C{j}", mfc="none", label="a1")
+        ax[0, 1].axhline(0, color="gray", lw=0.8)
+        ax[0, 1].set(xlabel="cycle n", ylabel="composition anisotropy", ylim=(-1.05, 1.05),
+                     title="S_cc anisotropy (+1 bands ⊥ drive, −1 lanes ∥ drive)")
+        ax[0, 1].legend(fontsize=6)
 
 
 FIGURE_CLASSES: dict[str, type[Figure]] = {c.name: c for c in (Fig2, Fig3, Fig4, Fig5, Fig6, Fig7, Fig8, Fig9,

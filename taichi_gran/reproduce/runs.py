@@ -54,6 +54,8 @@ _PI = 3.141592653589793
 STRIPE_MAP_RUNS = [
     Runs("stripe_map", "stripe_map/omega_2pi", {"drive.F0": [50, 100, 150, 200, 250],
                                                 "system.phi": [0.70, 0.75, 0.775, 0.80]}),
+    # F0 = 75 (A = 0.24 d): between the absorbing F0 = 50 and the active F0 = 100 at φ = 0.775 (claim 4's plateau)
+    Runs("stripe_map", "stripe_map/omega_2pi_F75", {"drive.F0": [75], "system.phi": [0.70, 0.75, 0.775, 0.80]}),
     Runs("stripe_map", "stripe_map/omega_4pi", {"drive.omega": [4 * _PI], "drive.F0": [100, 200, 250],
                                                 "system.phi": [0.775]}),
     Runs("stripe_map", "stripe_map/omega_8pi", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],

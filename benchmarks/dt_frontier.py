@@ -1,0 +1,197 @@
+"""The Δt frontier on the paper's observables (issue: time to a verdict).
+
+Reads sweep folders whose runs differ only in ``integration.dt`` and the seed (made by ``runs/`` sweeps, see
+``docs/dt-frontier.md`` for the commands), and for every system, observable and Δt reports the mean over seeds,
+the seed-to-seed standard deviation σ, and the change from Δt = 0.001 in units of σ (σ of the reference Δt):
+an observable's **frontier** is the largest Δt whose change stays within 2σ, with every smaller Δt also within.
+It also gives the z-score of the change against its standard error √(σ₁²/n₁ + σ₂²/n₂) (stricter with many seeds)
+and the cost, cycles per wall-second of one run on one core (from the sweeps' steps/s; the runs shared the
+2 cores with one other run).
+
+    python benchmarks/dt_frontier.py runs/dt_check/* --json benchmarks/dt_frontier.json \
+        --figure docs/dt_frontier.png --markdown docs/dt_frontier_table.md
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from taichi_gran.analysis import Activity, read_run
+from taichi_gran.analysis.demixing import DemixingOrder, classify
+
+REF_DT = 0.001
+
+
+def observables(path: Path) -> dict[str, float]:
+    """The run's activity, order parameter and demixing measures (last frame)."""
+    run = read_run(path)
+    act = Activity().compute(run.frames)
+    a, d2 = np.asarray(act.activity), np.asarray(act.delta2)
+    n = a.size
+    out = {"A(10-30)": float(np.mean(a[10:31])), "A(100-300)": float(np.mean(a[100:301])),
+           "A late (last 20 %)": float(np.mean(a[int(0.8 * n):])), "OP = <D2(n,1)> 2nd half": float(np.mean(d2[n // 2:]))}
+    driven = np.asarray(run.driven)[run.species].astype(bool)
+    dm = DemixingOrder().compute(run.frames[-1], run.box, driven)
+    out.update({"a1": dm.a1, "Q2": dm.Q2, "domain size": dm.domain_size, "S_cc peak": dm.peak,
+                "slab anisotropy": dm.slab_anisotropy})
+    out["class"] = classify(dm, float(np.mean(a[-max(10, n // 10):])))
+    return out
+
+
+def _rates(folders) -> dict[str, float]:
+    """run file name → steps/s, from the sweeps' sweep.json."""
+    rates = {}
+    for folder in folders:
+        sj = Path(folder) / "sweep.json"
+        if sj.exists():
+            for p in json.loads(sj.read_text()).get("points", []):
+                if p.get("steps_per_s"):
+                    rates[Path(p["path"]).name] = p["steps_per_s"]
+    return rates
+
+
+def collect(folders) -> list[dict]:
+    rates = _rates(folders)
+    groups: dict[tuple, dict[float, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for folder in folders:
+        for p in sorted(Path(folder).glob("*.h5")):
+            run = read_run(p, load_frames=False)
+            if run.status != "complete":
+                continue
+            sc = yaml.safe_load(run.scene_yaml)
+            system = f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}"
+            obs = observables(p)
+            obs["_cycles_per_s"] = rates.get(p.name, float("nan")) * sc["integration"]["dt"] * sc["drive"]["omega"] / (2 * math.pi)
+            groups[system][sc["integration"]["dt"]].append(obs)
+    report = []
+    for system, by_dt in groups.items():
+        ref = by_dt.get(REF_DT)
+        for dt in sorted(by_dt):
+            rows = by_dt[dt]
+            cost = float(np.nanmedian([r["_cycles_per_s"] for r in rows]))
+            for obs in (k for k in rows[0] if not k.startswith("_")):
+                vals = [r[obs] for r in rows]
+                e = {"system": system, "dt": dt, "observable": obs, "values": vals, "seeds": len(vals),
+                     "cycles_per_s": cost}
+                if obs == "class":
+                    e["same_as_reference"] = ref is not None and sorted(vals) == sorted(r[obs] for r in ref)
+                    report.append(e)
+                    continue
+                v = np.asarray(vals, float)
+                e.update(mean=float(v.mean()), sd=float(v.std(ddof=1)) if v.size > 1 else float("nan"))
+                if ref is not None:
+                    rv = np.asarray([r[obs] for r in ref], float)
+                    sd_ref = rv.std(ddof=1) if rv.size > 1 else float("nan")
+                    e["change_in_sd"] = abs(v.mean() - rv.mean()) / sd_ref if sd_ref > 0 else float("inf")
+                    se = math.sqrt(rv.var(ddof=1) / rv.size + (v.var(ddof=1) / v.size if v.size > 1 else 0.0))
+                    e["z"] = abs(v.mean() - rv.mean()) / se if se > 0 else float("inf")
+                report.append(e)
+    return report
+
+
+def frontiers(report: list[dict]) -> dict[str, dict[str, float]]:
+    """system → observable → the largest Δt with every Δt up to it within 2σ (the class: unchanged)."""
+    out: dict[str, dict[str, float]] = defaultdict(dict)
+    by = defaultdict(list)
+    for e in report:
+        by[(e["system"], e["observable"])].append(e)
+    for (system, obs), es in by.items():
+        best = REF_DT
+        for e in sorted(es, key=lambda e: e["dt"]):
+            if e["dt"] == REF_DT:
+                continue
+            ok = e.get("same_as_reference") if obs == "class" else e.get("change_in_sd", math.inf) <= 2
+            if not ok:
+                break
+            best = e["dt"]
+        out[system][obs] = best
+    return dict(out)
+
+
+def markdown(report, front) -> str:
+    lines = ["| system | observable | " + " | ".join(f"Δt = {dt:g}" for dt in _dts(report)) + " | frontier |",
+             "|---|---|" + "---|" * (len(_dts(report)) + 1)]
+    by = defaultdict(dict)
+    for e in report:
+        by[(e["system"], e["observable"])][e["dt"]] = e
+    for (system, obs), es in by.items():
+        cells = []
+        for dt in _dts(report):
+            e = es.get(dt)
+            if e is None:
+                cells.append("")
+            elif obs == "class":
+                cells.append("/".join(sorted(set(e["values"]))) + ("" if dt == REF_DT or e["same_as_reference"] else " ≠"))
+            elif dt == REF_DT:
+                cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} (n = {e['seeds']})")
+            else:
+                cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} ({e['change_in_sd']:.1f} σ, z = {e['z']:.1f})")
+        lines.append(f"| {system} | {obs} | " + " | ".join(cells) + f" | {front[system][obs]:g} |")
+    costs = {}
+    for e in report:
+        costs.setdefault((e["system"], e["dt"]), e["cycles_per_s"])
+    lines += ["", "| system | " + " | ".join(f"Δt = {dt:g}" for dt in _dts(report)) + " |",
+              "|---|" + "---|" * len(_dts(report))]
+    for system in sorted({s for s, _ in costs}):
+        lines.append(f"| {system}: cycles per wall-second (one run per core, 2 runs on 2 cores) | " +
+                     " | ".join(f"{costs.get((system, dt), float('nan')):.1f}" for dt in _dts(report)) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _dts(report):
+    return sorted({e["dt"] for e in report})
+
+
+def figure(report, path: Path) -> None:
+    """The speed–accuracy chart on the paper's observables: change (in σ) against cycles per wall-second."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    systems = sorted({e["system"] for e in report})
+    fig = Figure(figsize=(5.2 * len(systems), 4.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(systems), squeeze=False)[0]
+    for ax, system in zip(axes, systems):
+        obs_names = sorted({e["observable"] for e in report if e["system"] == system and e["observable"] != "class"})
+        for k, obs in enumerate(obs_names):
+            es = sorted((e for e in report if e["system"] == system and e["observable"] == obs and "change_in_sd" in e),
+                        key=lambda e: e["dt"])
+            ax.plot([e["cycles_per_s"] for e in es], [e["change_in_sd"] for e in es], "o-", color=f"C{k % 10}",
+                    label=obs, ms=4)
+            for e in es:
+                ax.annotate(f"{e['dt']:g}", (e["cycles_per_s"], e["change_in_sd"]), fontsize=5)
+        ax.axhline(2, color="k", ls="--", lw=0.8)
+        ax.set(xscale="log", yscale="symlog", xlabel="cycles per wall-second (one core)",
+               ylabel="|change from Δt = 0.001| / σ(seeds)", title=system)
+        ax.legend(fontsize=6)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", nargs="+")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--figure", default=None)
+    ap.add_argument("--markdown", default=None)
+    args = ap.parse_args(argv)
+    report = collect(args.folders)
+    front = frontiers(report)
+    table = markdown(report, front)
+    print(table)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"report": report, "frontier": front}, indent=1) + "\n")
+    if args.markdown:
+        Path(args.markdown).write_text(table)
+    if args.figure:
+        figure(report, Path(args.figure))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
