@@ -132,7 +132,7 @@ class PhiStar(Figure):
             curves["A"].extend(a[idx].tolist())
         order = np.lexsort((cols["seed"], cols["phi"], cols["F0"]))
         cols = {k: np.asarray(v)[order] for k, v in cols.items()}
-        star = {"F0_over_mu_m_g": [], "phi_star": [], "half_width": [], "how": []}
+        star = {"F0_over_mu_m_g": [], "phi_star": [], "half_width": [], "how": [], "runs": []}
         info = {"active_threshold_A": ACTIVE_A, "plateau_slope": PLATEAU_SLOPE, "per_F0": {}}
         for f in np.unique(cols["F0_over_mu_m_g"]):
             sel = cols["F0_over_mu_m_g"] == f
@@ -141,6 +141,7 @@ class PhiStar(Figure):
             star["phi_star"].append(ps)
             star["half_width"].append(hw)
             star["how"].append(how)
+            star["runs"].append(int(np.count_nonzero(sel)))
             info["per_F0"][f"{f:g}"] = {"phi_star": ps, "half_width": hw, "how": how}
         info["F0_at_phi_star_0.80"] = _crossing(np.asarray(star["F0_over_mu_m_g"]), np.asarray(star["phi_star"]))
         info["runs"] = int(cols["phi"].size)
@@ -149,7 +150,9 @@ class PhiStar(Figure):
         focus = _focus_F0(star)
         info["focus_F0_over_mu_m_g"] = focus
         if focus is not None:
-            info["tau_growth_fits"] = tau_fits(cols, focus, float(star["phi_star"][star["F0_over_mu_m_g"] == focus][0]))
+            ps = float(star["phi_star"][star["F0_over_mu_m_g"] == focus][0])
+            info["tau_growth_fits"] = tau_fits(cols, focus, ps)
+            info["op_across_phi_star"] = op_shape(cols, focus, ps)
         return {"scan": cols, "phi_star": star, "activity": {k: np.asarray(v) for k, v in curves.items()}}, info
 
     def draw(self, t, fig):
@@ -198,12 +201,16 @@ class PhiStar(Figure):
 
 
 def _focus_F0(star: dict) -> float | None:
-    """The scanned F0 whose φ* lies nearest the paper's 0.80 (None when no F0 brackets a transition)."""
-    ok = np.isfinite(np.asarray(star["phi_star"], dtype=float))
+    """The scanned F0 whose φ* lies nearest the paper's 0.80 (a tie: the one with more runs, i.e. seeds);
+    None when no F0 brackets a transition."""
+    ps = np.asarray(star["phi_star"], dtype=float)
+    ok = np.isfinite(ps)
     if not np.any(ok):
         return None
-    f0, ps = np.asarray(star["F0_over_mu_m_g"])[ok], np.asarray(star["phi_star"], dtype=float)[ok]
-    return float(f0[np.argmin(np.abs(ps - PHI_STAR_TARGET))])
+    f0, runs = np.asarray(star["F0_over_mu_m_g"])[ok], np.asarray(star["runs"])[ok]
+    dist = np.round(np.abs(ps[ok] - PHI_STAR_TARGET), 9)
+    best = np.lexsort((-runs, dist))[0]
+    return float(f0[best])
 
 
 def tau_fits(cols: dict, f0: float, phi_star: float) -> dict:
@@ -223,6 +230,23 @@ def tau_fits(cols: dict, f0: float, phi_star: float) -> dict:
         out[name] = ({"nu": float(-coef[0]), "log10_a": float(coef[1]), "rms_log10_residual": rms}
                      if name == "power_law" else
                      {"phi0": float(1 / (coef[0] * math.log(10))), "log10_b": float(coef[1]), "rms_log10_residual": rms})
+    return out
+
+
+def op_shape(cols: dict, f0: float, phi_star: float) -> dict:
+    """OP on both sides of φ* at drive f0 (seed means): the jump factor OP(first φ above)/OP(last φ below),
+    and whether OP falls again towards close packing (its value at the largest φ against its maximum)."""
+    sel = cols["F0_over_mu_m_g"] == f0
+    phis = np.unique(cols["phi"][sel])
+    mean = {float(ph): float(np.mean(cols["op"][sel & (cols["phi"] == ph)])) for ph in phis}
+    below = [ph for ph in mean if ph < phi_star]
+    above = [ph for ph in mean if ph > phi_star]
+    out = {"op_mean_by_phi": mean}
+    if below and above:
+        out["jump_factor"] = mean[min(above)] / mean[max(below)] if mean[max(below)] > 0 else float("inf")
+    if above:
+        top = max(mean[ph] for ph in above)
+        out["op_at_largest_phi_over_max"] = mean[max(above)] / top if top > 0 else float("nan")
     return out
 
 

@@ -74,6 +74,11 @@ PHI_STAR_RUNS = [
     # added after the first scan: phi* = 0.76 at F0 = 4, 0.785 at F0 = 3, above 0.80 at F0 = 2
     Runs("phi_star_scan", "phi_star/F0_2.5", {"drive.F0": [1.308997],
                                               "system.phi": [0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
+    # seeds 2 and 3 at the chosen drive, F0 = 2.5 mu_s m_s g (phi* = 0.80-0.81 in the first scan)
+    Runs("phi_star_scan", "phi_star/F0_2.5_seed2", {"drive.F0": [1.308997], "system.seed": [2],
+                                                    "system.phi": [0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
+    Runs("phi_star_scan", "phi_star/F0_2.5_seed3", {"drive.F0": [1.308997], "system.seed": [3],
+                                                    "system.phi": [0.80, 0.81]}),
     # F0 = 4 (Figs. 9, 10 at dt = 0.001: phi* = 0.76) again at the scan's dt
     Runs("phi_star_scan", "phi_star/F0_4", {"drive.F0": [2.094395], "system.phi": [0.74, 0.75, 0.76, 0.77, 0.78]}),
 ]
