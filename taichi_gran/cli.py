@@ -75,18 +75,30 @@ def _run(args) -> int:
 
 
 def _resume(args) -> int:
-    """Continue from the checkpoint: ``--cycles N`` more cycles, or (without it) up to the scene's
-    ``output.cycles`` in all, so that a batch script can always say ``resume || run``."""
+    """Continue from the checkpoint up to the run's own target (the ``--cycles`` it was started
+    with, stored in the file; the scene's ``output.cycles`` for files written before), or
+    ``--cycles N`` more cycles after its last recorded frame (the new target), so that a batch
+    script can always say ``resume || run``."""
     from .simulation import Simulation
 
     if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     sim = Simulation.from_checkpoint(args.run, engine=_engine_overrides(args))
     spc = sim.scene.steps_per_cycle
+    step = sim.state.step
     if args.cycles is not None:
-        steps = args.cycles * spc
+        steps = sim.steps_for_more(args.cycles)
+        if (sim.last_frame_step or 0) > step:  # a fall-back to an older checkpoint, or killed after it
+            print(f"taichi-gran: {args.run}: resuming from the checkpoint at cycle {step / spc:g}; the file's "
+                  f"frames go to cycle {sim.last_frame_step / spc:g}, and --cycles {args.cycles} counts from "
+                  f"there: to cycle {(step + steps) / spc:g}", file=sys.stderr)
     else:
         steps = sim.steps_left()
+        target = sim.target_step()
+        where = "its target" if sim.stored_target_step is not None else "the scene's output.cycles"
+        if steps == 0:
+            print(f"taichi-gran: {args.run}: at {where} already (cycle {step / spc:g} of {target / spc:g}); "
+                  f"nothing to run (resume --cycles N adds N more)", file=sys.stderr)
     sim.run(steps=steps, out=args.run, append=True, progress=not args.quiet)
     print(f"taichi-gran: resumed {args.run} to step {sim.state.step} (cycle {sim.state.step / spc:g})",
           file=sys.stderr)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from typing import Callable
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -43,6 +44,17 @@ class StopSignals:
     """
 
     NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+    def __init__(self, poll: Callable[[], int | None] | None = None):
+        #: another source of stop requests (a sweep's stop file, read in a worker thread)
+        self._poll = poll
+        self.signum = None
+
+    def poll(self) -> int | None:
+        """The signal the run should stop on, if any: one that arrived, or one ``poll`` reports."""
+        if self.signum is None and self._poll is not None:
+            self.signum = self._poll()
+        return self.signum
 
     def __enter__(self):
         self.signum = None

@@ -11,6 +11,7 @@ import signal
 import time
 import warnings
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import yaml
@@ -20,6 +21,7 @@ from .engine import Engine, make_engine, structure_of
 from .initial import check_box, initial_state
 from .run_control import CheckpointSchedule, RunInterrupted, StopSignals
 from .runfile import RunWriter, open_run, recorded_frames
+from .runfile.lock import RunLockedError, holder
 from .runfile.checkpoint import read_checkpoint
 from .scene import Scene, SceneError
 from .stability import checked_dt_limit
@@ -72,6 +74,9 @@ class Simulation:
         self.engine = self._make_engine(structure_of(scene))
         self.rebuilds = 0
         self.wall_time = 0.0
+        #: from_checkpoint: the run file's target step (None: none stored) and its last recorded frame's step
+        self.stored_target_step: int | None = None
+        self.last_frame_step: int | None = None
 
     def _make_engine(self, structure: str, on_device: bool | None = None) -> Engine:
         internal = np.empty(self.state.n, np.int32)
@@ -133,7 +138,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ the run
     def run(self, cycles: int | None = None, steps: int | None = None, out: str | Path | None = None,
-            overwrite: bool = False, progress: bool = False, append: bool = False) -> Path | None:
+            overwrite: bool = False, progress: bool = False, append: bool = False,
+            stop: Callable[[], int | None] | None = None) -> Path | None:
         """Run for ``cycles`` driving periods (or ``steps`` steps), writing frames to ``out``.
 
         The contract, in order (LAMMPS ``Verlet`` with ``fix nve/sphere``, ``docs/force-law.md``)::
@@ -165,6 +171,11 @@ class Simulation:
             progress: show progress on stderr: a bar (cycles done, cycles/s, time left) on a
                 terminal, else a log line every 5 % (:mod:`taichi_gran.progress`).
             append: continue an existing run file (resume from its checkpoint).
+            stop: polled after each chunk besides the signals (a sweep's worker, where signal
+                handlers cannot be set): a signal number stops the run as that signal would.
+
+        The run file stores the step the run is to end at (``target_step``, the current step +
+        ``steps``): a resume without ``--cycles`` continues to it (:meth:`steps_left`).
 
         Returns:
             Path | None: the run file.
@@ -183,7 +194,8 @@ class Simulation:
         st = self.state
         writer = None
         if out is not None:
-            writer = RunWriter(out, sc, st, spf, self._tracer_ids, overwrite=overwrite, append=append)
+            writer = RunWriter(out, sc, st, spf, self._tracer_ids, overwrite=overwrite, append=append,
+                               target_step=st.step + steps)
         bar = None
         if progress:  # a bar on a terminal, else a log line every 5 % (taichi_gran.progress)
             from .progress import Progress
@@ -192,11 +204,11 @@ class Simulation:
         status = "complete"
         checkpoints = CheckpointSchedule(writer, sc["output"])
         try:
-            with StopSignals() as stop:
-                self._run_loop(st.step + steps, spf, spc, writer, checkpoints, stop, bar, fresh=not append)
-                if stop.signum is not None:
-                    status = f"interrupted: {signal.Signals(stop.signum).name} at step {st.step}"
-                    raise RunInterrupted(stop.signum, st.step, out, checkpoints.enabled)
+            with StopSignals(poll=stop) as signals:
+                self._run_loop(st.step + steps, spf, spc, writer, checkpoints, signals, bar, fresh=not append)
+                if signals.signum is not None:
+                    status = f"interrupted: {signal.Signals(signals.signum).name} at step {st.step}"
+                    raise RunInterrupted(signals.signum, st.step, out, checkpoints.enabled)
         except RunInterrupted:
             raise
         except SimulationError as e:
@@ -223,7 +235,8 @@ class Simulation:
         if writer is not None and fresh:
             writer.append_frame(st, self.dt)
             checkpoints.write(st)  # at frame 0: a run killed at any later time can be resumed
-        while st.step < end and stop.signum is None:
+        step0, wall0 = st.step, self.wall_time
+        while st.step < end and stop.poll() is None:
             n = min(spf - st.step % spf, end - st.step)
             buf = np.zeros((n, len(self._tracer_ids), 4), st.dtype) if len(self._tracer_ids) else None
             s0 = st.step
@@ -234,6 +247,8 @@ class Simulation:
                     writer.append_tracers(np.arange(s0 + 1, st.step + 1), buf[: st.step - s0], self.dt)
             if st.step % spf == 0:
                 if writer is not None:
+                    if self.wall_time > wall0:  # this call's kernel speed, for taichi-gran info
+                        writer.steps_per_s = (st.step - step0) / (self.wall_time - wall0)
                     writer.append_frame(st, self.dt)
                     checkpoints.frames += 1
                 resort = sc["integration"]["resort_every"]
@@ -246,11 +261,30 @@ class Simulation:
         if writer is not None and writer.checkpoint_step != st.step:
             checkpoints.write(st)  # the final (or interrupted) state, unless the last checkpoint is it
 
+    def target_step(self, cycles: int | None = None) -> int:
+        """The step a continuation of this run ends at: ``cycles`` driving periods in all if given,
+        else the target its run file stores (``from_checkpoint``; the ``--cycles`` of the run that
+        made it, or of the last ``resume --cycles``), else the scene's ``output.cycles`` (files
+        written before the target was stored, and a Simulation not made from a file)."""
+        if cycles is not None:
+            return int(cycles) * self.scene.steps_per_cycle
+        if self.stored_target_step is not None:
+            return self.stored_target_step
+        return self.scene["output"]["cycles"] * self.scene.steps_per_cycle
+
     def steps_left(self, cycles: int | None = None) -> int:
-        """Steps from the current state to ``cycles`` driving periods in all (default: the scene's
-        ``output.cycles``); 0 when the run is already there (what ``resume`` without ``--cycles`` runs)."""
-        total = self.scene["output"]["cycles"] if cycles is None else int(cycles)
-        return max(0, total * self.scene.steps_per_cycle - int(self.state.step))
+        """Steps from the current state to :meth:`target_step` (``cycles`` in all, else the run's
+        stored target, else the scene's ``output.cycles``); 0 when the run is already there (what
+        ``resume`` without ``--cycles`` runs, and a sweep's or reproduce's continuation)."""
+        return max(0, self.target_step(cycles) - int(self.state.step))
+
+    def steps_for_more(self, cycles: int) -> int:
+        """Steps that make the run end ``cycles`` driving periods after its last recorded frame
+        (``resume --cycles N``). After a fall-back to an older checkpoint (or a writer killed after
+        its last checkpoint) the frames go further than the checkpoint: N counts from the last
+        good frame, so no cycle the file showed is given up (:attr:`last_frame_step`)."""
+        base = max(int(self.state.step), self.last_frame_step or 0)
+        return base + int(cycles) * self.scene.steps_per_cycle - int(self.state.step)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, engine: dict | None = None) -> "Simulation":
@@ -264,11 +298,20 @@ class Simulation:
             RunFileError: not a run file, frames that are not the ones its writer recorded, no
                 checkpoint (with the reason), or no readable one.
         """
+        writer = holder(path)
+        if writer is not None:  # (the writer's own lock decides; this only says so before any work)
+            raise RunLockedError(f"{path}: being written by {writer}; wait for it to finish, or stop that "
+                                 f"process first")
         with open_run(path) as h:
-            recorded_frames(h, path)  # refuses a file whose frames are not those its writer recorded
+            n = recorded_frames(h, path)  # refuses a file whose frames are not those its writer recorded
             scene = Scene(yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]), source=str(path))
             state = read_checkpoint(h, path, scene)
+            target = h.attrs.get("target_step")
+            last = int(h["particles/all/position/step"][n - 1]) if n else None
         if engine:
             scene = scene.replace(engine=engine)
-        return cls(scene, state=state)
+        sim = cls(scene, state=state)
+        sim.stored_target_step = None if target is None else int(target)
+        sim.last_frame_step = last
+        return sim
 

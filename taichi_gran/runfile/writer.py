@@ -33,6 +33,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import RunFileError, RunWriteError, failure_cause
+from .lock import WriterLock
 from .layout import FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields, tracer_datasets
 
 #: the HDF5 filter arguments that add a checksum to every chunk (damage is detected on read)
@@ -153,10 +154,20 @@ class RunWriter:
         append: open an existing run file to continue it (resume); its frames keep the fields
             and its tracers the layout the file has (a file of the previous writer stays in its
             layout, so that its readers still read it).
+        target_step: the step the run is to end at, stored as the root attribute ``target_step``
+            (a resume continues to it; ``complete`` means it was reached).
+
+    The writer holds the run's lock (:mod:`taichi_gran.runfile.lock`) from its creation to
+    :meth:`close`: a second writer of the same file, in any process, gets
+    :class:`~taichi_gran.runfile.lock.RunLockedError` naming this one's pid and host.
     """
 
-    def __init__(self, path, scene, state, steps_per_frame: int, tracer_ids=(), overwrite=False, append=False):
+    def __init__(self, path, scene, state, steps_per_frame: int, tracer_ids=(), overwrite=False, append=False,
+                 target_step: int | None = None):
         self.path = Path(path)
+        self.target_step = None if target_step is None else int(target_step)
+        self.steps_per_s = None  # the run's speed, recorded with each frame when the caller sets it
+        self._lock = WriterLock(self.path)
         self.steps_per_frame = int(steps_per_frame)
         self.checkpoint_step = None  # step of the last checkpoint this writer wrote
         self.failed = None  # the message of the first failed write; nothing is written after it
@@ -169,23 +180,46 @@ class RunWriter:
         self._n_tracers = len(tracer_ids)
         self._frame_bytes = frame_bytes(state.n, self._n_tracers, self.steps_per_frame, self.fields)
         self._checkpoint_bytes = state_bytes(state)
-        if append:
-            self._open_append(state)
-            return
-        if self.path.exists() and not overwrite:
+        if not append and self.path.exists() and not overwrite:
             raise RunFileError(f"{self.path}: exists already; choose another --out or pass --overwrite")
+        if not append:
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise RunWriteError(f"{self.path.parent}: cannot create the output folder: "
+                                    f"{failure_cause(e)}") from None
+        self._lock.acquire()  # one writer per run file, whatever HDF5's own locking does (runfile.lock)
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise RunWriteError(f"{self.path.parent}: cannot create the output folder: {failure_cause(e)}") from None
+            if append:
+                self._open_append(state)
+            else:
+                self._create(scene, state, tracer_ids, overwrite)
+        except BaseException:
+            self._lock.release()  # (a no-op after close(), which releases it too)
+            raise
+
+    def _create(self, scene, state, tracer_ids, overwrite: bool) -> None:
+        """Make a new run file (exclusively: a file that appeared meanwhile is never truncated)."""
+        if self.path.exists() and not overwrite:  # again, now that we hold the lock
+            raise RunFileError(f"{self.path}: exists already; choose another --out or pass --overwrite")
         self._file = self.path  # the file actually written
         if self.path.exists():  # --overwrite: the old file stays until the new run has a checkpoint
             self._replaces = self.path
             self._file = self.path.with_name(f".{self.path.name}.new-{os.getpid()}")
+            self._file.unlink(missing_ok=True)  # left by a dead process of the same pid; we hold the lock
         self._check_room("the first frame and checkpoint", self._frame_bytes + self._checkpoint_bytes)
+        try:
+            self.h5 = h5py.File(self._file, "x", rdcc_nbytes=0)  # "x": fails if it exists, never truncates
+        except FileExistsError:
+            raise RunFileError(f"{self._file}: exists already (made by another process meanwhile); "
+                               f"nothing was written") from None
+        except OSError as e:
+            if self._file.exists():
+                raise RunFileError(f"{self._file}: exists already (made by another process meanwhile); "
+                                   f"nothing was written") from None
+            raise RunWriteError(f"{self._file}: cannot create: {failure_cause(e)}") from None
         self._reserve = self._make_reserve()
         try:
-            self.h5 = h5py.File(self._file, "w", rdcc_nbytes=0)
             self._create_layout(scene, state, tracer_ids)
             self.h5.flush()
         except Exception as e:
@@ -210,6 +244,8 @@ class RunWriter:
             if "analysis" in self.h5:  # it describes the frames before the resume
                 del self.h5["analysis"]
             self.h5.attrs["status"] = "running"
+            if self.target_step is not None:
+                self.h5.attrs["target_step"] = self.target_step
             self.h5.flush()
         except Exception as e:
             self._fail("the resumed file's frames", e)
@@ -263,6 +299,8 @@ class RunWriter:
         p.attrs["steps_per_frame"] = self.steps_per_frame
         h.attrs["frames_written"] = 0  # its presence marks a file whose frames readers can verify
         h.attrs["last_frame_step"] = -1
+        if self.target_step is not None:  # where the run ends: resume continues to it, complete means reached
+            h.attrs["target_step"] = self.target_step
         if len(tracer_ids):
             self._create_tracers(np.asarray(tracer_ids, dtype=np.int64))
 
@@ -417,6 +455,8 @@ class RunWriter:
             if "frames_written" in h.attrs:  # (a file of an older writer is not started on a record)
                 h.attrs["frames_written"] = frame + 1
                 h.attrs["last_frame_step"] = int(state.step)
+                if self.steps_per_s is not None:  # for taichi-gran info's time left
+                    h.attrs["steps_per_s"] = float(self.steps_per_s)
                 h.flush()
 
         self._checked(f"frame {frame} (step {state.step})", write)
@@ -512,6 +552,7 @@ class RunWriter:
             self._release_reserve()
             if self._replaces is not None:
                 self._finish_overwrite("failed")
+            self._lock.release()
             return
         h = self.h5
         if self.failed is not None:
@@ -529,6 +570,7 @@ class RunWriter:
         self._release_reserve()
         if self._replaces is not None:
             self._finish_overwrite(status)
+        self._lock.release()  # last: the file is closed (and in place) before another writer may open it
 
     def _finish_overwrite(self, status: str) -> None:
         """The end of an ``--overwrite`` run that wrote no checkpoint after step 0."""

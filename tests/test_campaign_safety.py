@@ -1,0 +1,202 @@
+"""Campaign safety (issue 19): one writer per run file, no output that replaces an input or an
+existing file by surprise, resume to the run's own target, sweeps that survive signals,
+``taichi-gran info``, and messages that name the real problem."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from taichi_gran import Scene, Simulation
+from taichi_gran.cli import main
+from taichi_gran.runfile import RunFileError, RunLockedError, RunWriter, WriterLock, holder, lock_path
+
+#: 100 steps per cycle: a cycle of 60 disks takes milliseconds
+FAST = {"name": "fast", "system": {"n": 60, "phi": 0.80, "seed": 5}, "contact": {"mu": 1.0},
+        "drive": {"omega": 62.83185307179586}, "output": {"cycles": 5}}
+#: 1000 steps per cycle and many cycles: still running when a test acts on it
+SLOW = {"name": "slow", "system": {"n": 60, "phi": 0.80, "seed": 5}, "output": {"cycles": 100000}}
+
+
+def status(path):
+    with h5py.File(path, "r") as h:
+        return str(h.attrs["status"])
+
+
+def frame_steps(path):
+    with h5py.File(path, "r") as h:
+        return list(h["particles/all/position/step"][: int(h.attrs["frames_written"])])
+
+
+def cli(*args, env=None, timeout=300):
+    return subprocess.run([sys.executable, "-m", "taichi_gran", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def _wait_for(predicate, proc, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        if proc is not None and proc.poll() is not None:
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def _frames_written(path):
+    try:
+        with h5py.File(path, "r", locking=False) as h:
+            return int(h.attrs.get("frames_written", 0))
+    except (OSError, KeyError):
+        return 0
+
+
+@pytest.fixture
+def running(tmp_path):
+    """A `taichi-gran run` of SLOW in a subprocess, HDF5's own file locking off (as on NFS), with 2 frames."""
+    scene = tmp_path / "slow.yaml"
+    scene.write_text(yaml.safe_dump(SLOW))
+    env = dict(os.environ, HDF5_USE_FILE_LOCKING="FALSE")
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_gran", "run", str(scene), "--out", str(tmp_path),
+                             "--quiet"], stderr=subprocess.PIPE, text=True, env=env)
+    run = tmp_path / "slow.h5"
+    assert _wait_for(lambda: _frames_written(run) >= 2, proc), proc.stderr.read() if proc.poll() is not None else ""
+    yield proc, run, scene, env
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=120)
+
+
+# ------------------------------------------------------------------ 1. one writer per run file
+def test_a_second_writer_is_refused_while_hdf5_locking_is_off(running):
+    """resume and run --overwrite of a file another process writes: refused (exit 2) naming its pid
+    and host, the file untouched; after that writer stops, resume works (its lock went with it)."""
+    proc, run, scene, env = running
+    import socket
+
+    for argv in (["resume", run, "--quiet"], ["run", scene, "--out", run.parent, "--overwrite", "--quiet"]):
+        p = cli(*argv, env=env)
+        assert p.returncode == 2, p.stderr
+        assert f"being written by pid {proc.pid} on host {socket.gethostname()}" in p.stderr, p.stderr
+        assert "Traceback" not in p.stderr
+    assert proc.poll() is None  # the first writer goes on
+    assert not list(run.parent.glob(".slow.h5.new-*"))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert status(run).startswith("interrupted: SIGTERM") and not lock_path(run).exists()
+
+
+def test_the_writer_lock_is_refused_in_process_and_a_stale_lock_file_blocks_nobody(tmp_path):
+    run = tmp_path / "r.h5"
+    with WriterLock(run):
+        assert holder(run).startswith(f"pid {os.getpid()} on host ")
+        with pytest.raises(RunLockedError, match=f"being written by pid {os.getpid()}"):
+            WriterLock(run).acquire()
+    assert holder(run) is None and not lock_path(run).exists()
+    # a lock file left by a dead process (SIGKILL): its content names it, but nobody holds the flock
+    lock_path(run).write_text("pid=999999 host=elsewhere started=then\n")
+    assert holder(run) is None
+    Simulation(Scene.from_dict(FAST)).run(cycles=1, out=run)
+    assert status(run) == "complete" and not lock_path(run).exists()
+
+
+def test_a_writer_holds_the_lock_for_its_whole_life_and_never_truncates(tmp_path):
+    run = tmp_path / "r.h5"
+    sim = Simulation(Scene.from_dict(FAST))
+    writer = RunWriter(run, sim.scene, sim.state, 100, target_step=100)
+    try:
+        assert holder(run) is not None
+        with pytest.raises(RunLockedError):  # --overwrite of a file being written
+            RunWriter(run, sim.scene, sim.state, 100, overwrite=True)
+        with pytest.raises(RunLockedError):  # a resume of it
+            RunWriter(run, sim.scene, sim.state, 100, append=True)
+    finally:
+        writer.close("complete")
+    assert holder(run) is None
+    with h5py.File(run, "r") as h:
+        assert h.attrs["status"] == "complete" and h.attrs["target_step"] == 100
+
+
+# ------------------------------------------------------------------ 3. resume goes to the run's own target
+def test_resume_goes_to_the_target_the_run_was_started_with(tmp_path, monkeypatch, capsys):
+    """run --cycles 7 (the scene says 5) stopped at cycle 3: resume runs to 7, not to 5 (nor marks it
+    complete at 3); a complete --cycles 2 run is not stretched to the scene's 5; --cycles N adds N."""
+    run = tmp_path / "r.h5"
+    sim = Simulation(Scene.from_dict(FAST))
+    calls = {"n": 0}
+
+    def stop():  # SIGTERM after the third frame interval, as a signal would
+        calls["n"] += 1
+        return signal.SIGTERM if calls["n"] > 3 else None
+
+    from taichi_gran.simulation import RunInterrupted
+
+    with pytest.raises(RunInterrupted):
+        sim.run(cycles=7, out=run, stop=stop)
+    assert status(run).startswith("interrupted: SIGTERM at step 300")
+    assert main(["resume", str(run), "--quiet"]) == 0
+    assert frame_steps(run) == [100 * k for k in range(8)] and status(run) == "complete"
+
+    short = tmp_path / "short.h5"
+    assert main(["run", _scene_file(tmp_path), "--out", str(tmp_path / "o"), "--cycles", "2", "--quiet"]) == 0
+    short = tmp_path / "o" / "fast.h5"
+    capsys.readouterr()
+    assert main(["resume", str(short), "--quiet"]) == 0
+    assert frame_steps(short) == [0, 100, 200] and "at its target already (cycle 2 of 2)" in capsys.readouterr().err
+    assert main(["resume", str(short), "--cycles", "2", "--quiet"]) == 0  # adds 2, and that is the new target
+    assert frame_steps(short) == [0, 100, 200, 300, 400]
+    with h5py.File(short, "r") as h:
+        assert h.attrs["target_step"] == 400 and h.attrs["status"] == "complete"
+    assert main(["resume", str(short), "--quiet"]) == 0
+    assert frame_steps(short) == [0, 100, 200, 300, 400]
+
+
+def _scene_file(tmp_path, data=FAST, name="fast.yaml"):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return str(p)
+
+
+def test_files_without_a_stored_target_resume_to_the_scenes_cycles(tmp_path):
+    run = tmp_path / "r.h5"
+    Simulation(Scene.from_dict(FAST)).run(cycles=2, out=run)
+    with h5py.File(run, "r+") as h:  # as written before the target was stored
+        del h.attrs["target_step"]
+    sim = Simulation.from_checkpoint(run)
+    assert sim.stored_target_step is None and sim.steps_left() == 300  # to output.cycles = 5
+    assert main(["resume", str(run), "--quiet"]) == 0
+    assert frame_steps(run)[-1] == 500
+
+
+def test_after_a_fall_back_cycles_count_from_the_last_good_frame(tmp_path, capsys):
+    """The newest checkpoint damaged: resume falls back to the older one (cycle 2) although the
+    frames go to cycle 4; --cycles 1 then ends at cycle 5 (not 3), and says so."""
+    run = tmp_path / "r.h5"
+    scene = Scene.from_dict({**FAST, "output": {"cycles": 4, "checkpoint_every": 2, "checkpoint_seconds": 1e9}})
+    Simulation(scene).run(out=run)
+    with h5py.File(run, "r+") as h:  # damage the newest slot so that only the one of cycle 2 is readable
+        newest = h["checkpoint"]
+        assert int(newest.attrs["step"]) == 400
+        del h["checkpoint"]
+        newest.attrs["complete"] = 0
+        h.attrs["status"] = "running"
+        steps = sorted(int(g.attrs["step"]) for g in h["checkpoint_slots"].values() if g.attrs["complete"])
+        assert steps == [200]
+    capsys.readouterr()
+    assert main(["resume", str(run), "--cycles", "1", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "checkpoint at cycle 2" in err and "frames go to cycle 4" in err and "to cycle 5" in err, err
+    assert frame_steps(run) == [100 * k for k in range(6)]
+    ref = tmp_path / "ref.h5"
+    Simulation(scene).run(cycles=5, out=ref)
+    with h5py.File(run, "r") as a, h5py.File(ref, "r") as b:
+        assert np.array_equal(a["particles/all/position/value"][...], b["particles/all/position/value"][...])
