@@ -53,6 +53,7 @@ def _run(args) -> int:
     from .scene import Scene
     from .shipped_scenes import resolve_scene_path
     from .simulation import Simulation
+    from .outputs import check_output
     from .runfile import run_file_path
 
     scene = Scene.from_yaml(resolve_scene_path(args.scene))
@@ -62,6 +63,10 @@ def _run(args) -> int:
     if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     out = run_file_path(scene, args.out)  # refuses an output.file outside --out
+    inputs = [scene.source] if scene.source else []
+    if scene["initial"]["source"] in ("hdf5", "lammps") and scene["initial"]["path"]:
+        inputs.append(scene["initial"]["path"])
+    check_output(out, [p for p in inputs if Path(p).exists()], overwrite=True)  # never an input, even so
     sim = Simulation(scene)
     cycles = scene["output"]["cycles"] if args.cycles is None else args.cycles
     print(f"taichi-gran: {scene['name']}: N = {sim.state.n}, box {sim.state.box[0]:.4g} x {sim.state.box[1]:.4g}, "
@@ -122,8 +127,10 @@ def _analyze(args) -> int:
 
 
 def _plot(args) -> int:
+    from .outputs import check_output
     from .plots import plot
 
+    check_output(args.out, args.runs, overwrite=args.overwrite)  # never a run file, nor a file by surprise
     plot(args.kind, args.runs, args.out)
     print(f"taichi-gran: wrote {args.out}", file=sys.stderr)
     return 0
@@ -133,7 +140,7 @@ def _render(args) -> int:
     from .render import render_run
 
     files = render_run(args.run, frames=args.frames, out_dir=args.out, size=args.size, color=args.color,
-                       video=args.video)
+                       video=args.video, overwrite=args.overwrite)
     print(f"taichi-gran: wrote {len(files)} files to {args.out}", file=sys.stderr)
     return 0
 
@@ -168,7 +175,7 @@ def _scenes(args) -> int:
 def _export(args) -> int:
     from .export import export_run
 
-    out, count = export_run(args.run, args.format, args.out, frames=args.frames)
+    out, count = export_run(args.run, args.format, args.out, frames=args.frames, overwrite=args.overwrite)
     log.info("wrote %d frame%s of %s to %s (%s)", count, "" if count == 1 else "s", args.run, out, args.format)
     return 0
 
@@ -210,7 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="the paper's figure types as PNG")
     pl.add_argument("kind", help="fig2, fig3, fig4a, fig4bc, fig5, fig7, fig9 or fig10")
     pl.add_argument("runs", nargs="+", help="run files (.h5) to draw (one for fig2, fig3, fig7; several for the rest)")
-    pl.add_argument("--out", required=True, help="PNG file")
+    pl.add_argument("--out", required=True, help="PNG file (never one of the run files)")
+    pl.add_argument("--overwrite", action="store_true", help="replace an existing PNG file")
     pl.set_defaults(func=_plot)
 
     rd = sub.add_parser("render", help="render frames of a run file to a PNG sequence (offscreen)")
@@ -220,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--size", type=int, default=1000, help="pixels of the longer box side")
     rd.add_argument("--color", default="species", help="species, displacement or speed")
     rd.add_argument("--video", choices=["mp4", "gif"], help="also write a video of the sequence")
+    rd.add_argument("--overwrite", action="store_true", help="replace images or a video of the same names in --out")
     rd.set_defaults(func=_render)
 
     sw = sub.add_parser("sweep", help="run a parameter sweep of a scene on a Dask cluster (local by default)")
@@ -251,7 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "sphere: LAMMPS read_data, OVITO), lammps-dump (OVITO, VMD) or xyz (extended XYZ)")
     ex.add_argument("--frames", help="'all', '-1', '0,10,20' or 'start:stop:step' "
                                      "(default: all; the last frame for lammps-data)")
-    ex.add_argument("--out", required=True, help="output file")
+    ex.add_argument("--out", required=True, help="output file (never the run file)")
+    ex.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     ex.set_defaults(func=_export)
 
     from .reproduce import add_parser as add_reproduce_parser

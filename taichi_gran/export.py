@@ -245,32 +245,32 @@ _WRITERS = {"gsd": _write_gsd, "lammps-data": _write_lammps_data, "lammps-dump":
 
 
 def export_run(path: str | os.PathLike, fmt: str, out: str | os.PathLike, frames: str | int | Sequence[int] | None = None,
-               overwrite: bool = True) -> tuple[Path, int]:
+               overwrite: bool = False) -> tuple[Path, int]:
     """Write frames of a run file in another format.
 
     Args:
         path: the run file.
         fmt: one of :data:`FORMATS`.
-        out: output file (its folder is created).
+        out: output file (its folder is created); written to a temporary file beside it and
+            renamed when complete; never the run file itself.
         frames: a frame selection as :func:`taichi_gran.render.parse_frames` takes it ('all',
             '-1', '0,10,20', 'start:stop:step'); default 'all', and '-1' (the last frame) for
             ``lammps-data``, which holds one frame.
-        overwrite: replace an existing ``out`` (False: refuse).
+        overwrite: replace an existing ``out`` (False, the default: refuse).
 
     Returns:
         (out, number of frames written).
 
     Raises:
         ExportError: unknown format, not a run file, a bad frame selection, several frames for a
-            one-frame format, or ``out`` exists and ``overwrite`` is False.
+            one-frame format, ``out`` is the run file, or ``out`` exists and ``overwrite`` is False.
     """
+    from .outputs import atomic_output, check_output
     from .render import parse_frames
 
     if fmt not in _WRITERS:
         raise ExportError(f"--format {fmt!r}: unknown format; allowed: {', '.join(FORMATS)}")
-    out = Path(out)
-    if out.exists() and not overwrite:
-        raise ExportError(f"{out}: exists already; pass --overwrite to replace it")
+    out = check_output(out, [path], overwrite, error=ExportError)
     if frames is None:
         frames = "-1" if fmt in SINGLE_FRAME_FORMATS else "all"
     with RunFrames(path) as run:
@@ -287,6 +287,6 @@ def export_run(path: str | os.PathLike, fmt: str, out: str | os.PathLike, frames
             log.warning("%s stores no %s frames (output.fields = [%s]): the %s export has no %s", run.path,
                         " or ".join(missing), ", ".join(f for f in FRAME_FIELDS if f in run.fields), fmt,
                         " or ".join(left_out))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        _WRITERS[fmt](run, indices, out)
+        with atomic_output(out) as tmp:
+            _WRITERS[fmt](run, indices, tmp)
     return out, len(indices)

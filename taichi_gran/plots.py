@@ -72,10 +72,12 @@ def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (5.0, 3.
 
 
 def _save(fig: Figure, out: str | os.PathLike, dpi: int = 120) -> str:
+    """Write the PNG through a temporary file renamed over ``out``: never half a figure."""
+    from .outputs import atomic_output
+
     out = os.fspath(out)
-    d = os.path.dirname(os.path.abspath(out))
-    os.makedirs(d, exist_ok=True)
-    fig.savefig(out, dpi=dpi, format="png")
+    with atomic_output(out) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
     return out
 
 

@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 
 from taichi_gran import _taichi
 from taichi_gran.errors import RenderError
+from taichi_gran.outputs import atomic_output, check_output
 from taichi_gran.runfile import RunFile
 
 log = logging.getLogger(__name__)
@@ -567,6 +568,7 @@ def render_run(
     tracers: Sequence[int] | None = None,
     tracer_color: ColorLike | Sequence[ColorLike] = TRACER_COLOR,
     progress: bool = False,
+    overwrite: bool = True,
 ) -> list[str]:
     """Render frames of a run file to numbered images and optionally a video.
 
@@ -599,6 +601,9 @@ def render_run(
             stored frames).
         tracer_color: one colour, or one per tracer.
         progress: log one line per written frame (logger ``taichi_gran.render``, level INFO).
+        overwrite: replace images or a video of these names in ``out_dir`` (False: refuse before
+            rendering any; ``taichi-gran render`` without ``--overwrite``). Each file is written to
+            a temporary file beside it and renamed when complete.
 
     Returns:
         Paths written: the images in frame order, then the video if one was requested.
@@ -661,21 +666,32 @@ def render_run(
 
         tracer_src = _tracer_source(run, tracers, idx[0]) if tracers is not None else None
 
-        os.makedirs(out_dir, exist_ok=True)
         width = max(6, len(str(int(run.step.max()))))
-        written: list[str] = []
-        writer = None
+
+        def image_path(f):
+            return os.path.join(out_dir, f"frame_{int(run.step[f]):0{width}d}.{fmt}")
+
         video_path = None
         if video is not None:
             stem = os.path.splitext(run.name)[0]
             video_path = os.path.join(out_dir, f"{stem}_{color}.{video}")
+        # every name first, before anything is drawn: a refusal leaves the folder as it was
+        names = ([image_path(f) for f in idx] if fmt is not None else []) + ([video_path] if video_path else [])
+        for name in names:
+            check_output(name, [path], overwrite=overwrite, option="--out", error=RenderError)
+        os.makedirs(out_dir, exist_ok=True)
+        written: list[str] = []
+        writer = None
+        video_tmp = None
+        if video is not None:
+            video_tmp = os.path.join(out_dir, f".{stem}_{color}.tmp-{os.getpid()}.{video}")
             if video == "mp4":
                 writer = iio2.get_writer(
-                    video_path, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                    video_tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
                     pixelformat="yuv420p", macro_block_size=1,
                 )
             else:
-                writer = iio.imopen(video_path, "w", plugin="pillow", extension=".gif")
+                writer = iio.imopen(video_tmp, "w", plugin="pillow", extension=".gif")
         try:
             for f in idx:
                 pos = positions(f)  # the one read of this frame's positions
@@ -689,8 +705,9 @@ def render_run(
                     tracer_paths=paths, tracer_color=tracer_color,
                 )
                 if fmt is not None:
-                    out = os.path.join(out_dir, f"frame_{int(run.step[f]):0{width}d}.{fmt}")
-                    iio.imwrite(out, img)
+                    out = image_path(f)
+                    with atomic_output(out) as tmp:
+                        iio.imwrite(tmp, img)
                     written.append(out)
                     if progress:
                         log.info("wrote %s", out)
@@ -698,9 +715,16 @@ def render_run(
                     writer.append_data(_pad_even(img, background))
                 elif video == "gif":
                     writer.write(img, duration=1000.0 / fps, loop=0)
-        finally:
+        except BaseException:
             if writer is not None:
                 writer.close()
+                writer = None
+            if video_tmp is not None and os.path.exists(video_tmp):
+                os.unlink(video_tmp)
+            raise
+        if writer is not None:
+            writer.close()
+            os.replace(video_tmp, video_path)
         if video_path is not None:
             written.append(video_path)
         return written

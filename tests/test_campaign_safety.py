@@ -200,3 +200,72 @@ def test_after_a_fall_back_cycles_count_from_the_last_good_frame(tmp_path, capsy
     Simulation(scene).run(cycles=5, out=ref)
     with h5py.File(run, "r") as a, h5py.File(ref, "r") as b:
         assert np.array_equal(a["particles/all/position/value"][...], b["particles/all/position/value"][...])
+
+
+# ------------------------------------------------------------------ 2. no output replaces an input or a file by surprise
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("small") / "r.h5"
+    Simulation(Scene.from_dict(FAST)).run(cycles=2, out=path)
+    return path
+
+
+def test_export_plot_render_never_write_over_their_input(small_run, tmp_path, capsys):
+    run = tmp_path / "r.h5"
+    run.write_bytes(small_run.read_bytes())
+    before = run.read_bytes()
+    alias = tmp_path / "alias.h5"
+    alias.symlink_to(run)
+    for argv in (["export", run, "--format", "xyz", "--out", run, "--overwrite"],
+                 ["export", run, "--format", "xyz", "--out", alias, "--overwrite"],
+                 ["plot", "fig5", run, "--out", run, "--overwrite"],
+                 ["plot", "fig5", alias, "--out", run]):
+        assert main([str(a) for a in argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert "is the input" in err and "Traceback" not in err, err
+    assert run.read_bytes() == before
+
+
+def test_existing_outputs_need_overwrite_and_are_replaced_whole(small_run, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "x.xyz"
+    out.write_text("keep me")
+    assert main(["export", str(small_run), "--format", "xyz", "--out", str(out)]) == 2
+    assert "exists already; pass --overwrite" in capsys.readouterr().err and out.read_text() == "keep me"
+    assert main(["export", str(small_run), "--format", "xyz", "--out", str(out), "--overwrite"]) == 0
+    assert out.read_text().startswith("60\n")
+    # a write that fails half-way leaves the old file, and no temporary file
+    from taichi_gran import export
+
+    def broken(run, frames, path):
+        Path(path).write_text("half")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setitem(export._WRITERS, "xyz", broken)
+    good = out.read_text()
+    assert main(["export", str(small_run), "--format", "xyz", "--out", str(out), "--overwrite"]) == 2
+    assert out.read_text() == good and sorted(p.name for p in tmp_path.iterdir()) == ["x.xyz"]
+    monkeypatch.undo()
+
+    png = tmp_path / "fig.png"
+    png.write_bytes(b"old")
+    assert main(["plot", "fig5", str(small_run), "--out", str(png)]) == 2
+    assert "exists already" in capsys.readouterr().err and png.read_bytes() == b"old"
+
+    frames = tmp_path / "frames"
+    assert main(["render", str(small_run), "--frames", "-1", "--size", "40", "--out", str(frames)]) == 0
+    (image,) = frames.iterdir()
+    image.write_bytes(b"mine")
+    assert main(["render", str(small_run), "--frames", "-1", "--size", "40", "--out", str(frames)]) == 2
+    assert "exists already; pass --overwrite" in capsys.readouterr().err and image.read_bytes() == b"mine"
+    assert main(["render", str(small_run), "--frames", "-1", "--size", "40", "--out", str(frames),
+                 "--overwrite"]) == 0
+    assert image.read_bytes()[:4] == b"\x89PNG" and [p.name for p in frames.iterdir()] == [image.name]
+
+
+def test_run_never_writes_over_its_initial_state(small_run, tmp_path, capsys):
+    start = tmp_path / "start.h5"
+    start.write_bytes(small_run.read_bytes())
+    before = start.read_bytes()
+    scene = {**FAST, "name": "start", "initial": {"source": "hdf5", "path": str(start)}}
+    assert main(["run", _scene_file(tmp_path, scene), "--out", str(tmp_path), "--overwrite", "--quiet"]) == 2
+    assert "is the input" in capsys.readouterr().err and start.read_bytes() == before
