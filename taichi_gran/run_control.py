@@ -98,3 +98,17 @@ class CheckpointSchedule:
         if self.enabled:
             self.writer.write_checkpoint(state)
             self.frames, self.last = 0, time.monotonic()
+
+
+class SweepInterrupted(RunInterrupted):
+    """A sweep stopped on SIGINT, SIGTERM or SIGHUP: its running points checkpointed and are marked
+    ``interrupted`` in ``sweep.json``; a rerun of the same sweep continues them.
+
+    Attributes:
+        signum, exit_code: as :class:`RunInterrupted` (128 + signum).
+    """
+
+    def __init__(self, signum: int, message: str):
+        self.signum, self.step, self.path = signum, None, None
+        self.exit_code = 128 + signum
+        KeyboardInterrupt.__init__(self, f"{signal.Signals(signum).name}: {message}")

@@ -17,6 +17,7 @@ bit-identical to the same scene run directly.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import itertools
@@ -25,6 +26,7 @@ import logging
 import math
 import os
 import re
+import signal
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -272,18 +274,26 @@ def run_point(task: dict) -> dict:
             ``parameters``.
 
     Returns:
-        dict: the point's summary; ``status`` is ``'complete'`` or ``'failed: <message>'``
-        (a failed simulation never raises out of the task, so the sweep goes on).
+        dict: the point's summary; ``status`` is ``'complete'``, ``'failed: <message>'`` (a
+        failed simulation never raises out of the task, so the sweep goes on), ``'interrupted:
+        <signal> at step S'`` (the sweep was stopped: checkpoint written) or ``'pending'`` (it
+        was stopped before this point started; its file is untouched).
     """
-    from .simulation import Simulation, SimulationError
+    from .simulation import RunInterrupted, Simulation, SimulationError
+    from .sweep_stop import StopPoll, running_points
 
     t0 = time.perf_counter()
     summary = {"label": task["label"], "path": task["path"], "parameters": task["parameters"],
                "status": "running", "skipped": False, "cycles": task["cycles"], "steps": None,
                "wall_s": None, "steps_per_s": None, "analysis": None, "analysis_error": None,
                "worker_pid": os.getpid()}
+    stop = StopPoll(task.get("stop_file"))
+    if stop() is not None:  # the sweep was stopped before this point started: leave it as it is
+        summary["status"] = "pending"
+        return _jsonable(summary)
     sim = None
     step0 = 0  # the step this call starts from (a resumed point's checkpoint step)
+    running_points.append(task["label"])
     try:
         scene = Scene.from_dict(task["scene"], source=task["label"])
         cycles = scene["output"]["cycles"] if task["cycles"] is None else int(task["cycles"])
@@ -292,15 +302,20 @@ def run_point(task: dict) -> dict:
             # the task's engine (run_sweep's one thread / serial structure), not the file's
             sim = Simulation.from_checkpoint(task["path"], engine=scene["engine"])
             step0 = int(sim.state.step)
-            sim.run(steps=sim.steps_left(cycles), out=task["path"], append=True)
+            # to the sweep's cycles in all, as `resume` goes to the run's target (Simulation.steps_left)
+            sim.run(steps=sim.steps_left(cycles), out=task["path"], append=True, stop=stop)
         else:
             sim = Simulation(scene)  # initialises Taichi in this worker on its first point
-            sim.run(cycles=cycles, out=task["path"], overwrite=task["overwrite"])
+            sim.run(cycles=cycles, out=task["path"], overwrite=task["overwrite"], stop=stop)
         summary["status"] = "complete"
+    except RunInterrupted as e:  # the sweep was stopped: checkpoint written, the file says 'interrupted'
+        summary["status"] = f"interrupted: {signal.Signals(e.signum).name} at step {e.step}"
     except (SimulationError, SceneError) as e:
         summary["status"] = f"failed: {e}"
     except Exception as e:  # anything else (disk full, a file in the way) fails this point only
         summary["status"] = f"failed: {type(e).__name__}: {e}"
+    finally:
+        running_points.remove(task["label"])
     if sim is not None:
         summary["steps"] = int(sim.state.step)
         # kernel-time rate of the steps this call ran, the number `taichi-gran run` reports
@@ -492,38 +507,112 @@ def _skipped_summary(task: dict, prev: dict | None, analyze: bool) -> dict:
     return s
 
 
-def _submit_all(tasks, summaries, flush, callback, client, scheduler, n_workers) -> None:
-    """Submit the tasks, fill ``summaries`` as they finish, and close what was opened here."""
-    from distributed import Client, LocalCluster, as_completed
+#: seconds between two progress lines while no point finishes
+PROGRESS_SECONDS = 60.0
+#: seconds between two looks at the futures (and at a signal that came in)
+_WAIT_SECONDS = 0.25
 
+
+class _Progress:
+    """Progress log lines of a sweep: points finished / running / left and the ETA, after every
+    finished point and every :data:`PROGRESS_SECONDS` (logger ``taichi_gran.sweep``, INFO)."""
+
+    def __init__(self, total: int, slots: int):
+        self.total, self.slots = total, max(1, slots)
+        self.finished = self.failed = 0
+        self.start = self.last = time.monotonic()
+
+    def point_done(self, summary: dict) -> None:
+        self.finished += 1
+        self.failed += not str(summary.get("status", "")).startswith(("complete", "interrupted", "pending"))
+        self.line()
+
+    def tick(self) -> None:
+        if time.monotonic() - self.last >= PROGRESS_SECONDS:
+            self.line()
+
+    def line(self) -> None:
+        from .progress import _duration
+
+        now = time.monotonic()
+        self.last = now
+        unfinished = self.total - self.finished
+        running = min(self.slots, unfinished)
+        rate = self.finished / (now - self.start) if now > self.start else 0.0
+        eta = _duration(unfinished / rate) if rate > 0 else "?"
+        failed = f" ({self.failed} failed)" if self.failed else ""
+        log.info("sweep: %d/%d points finished%s, %d running, %d left, ETA %s", self.finished, self.total, failed,
+                 running, unfinished - running, eta)
+
+
+def _submit_all(tasks, summaries, flush, callback, client, scheduler, n_workers) -> None:
+    """Submit the tasks, fill ``summaries`` as they finish, and close what was opened here.
+
+    SIGINT, SIGTERM and SIGHUP (in the main thread) stop the sweep cleanly: the driver writes a
+    stop file that every running point reads after its chunk (it checkpoints and returns
+    ``interrupted``; points not started return ``pending`` untouched), waits for them, writes
+    ``sweep.json`` and raises :class:`~taichi_gran.run_control.SweepInterrupted`. A second
+    Ctrl-C stops at once (the points keep their last checkpoints).
+    """
+    from distributed import Client, LocalCluster
+
+    from .run_control import StopSignals, SweepInterrupted
+    from .sweep_stop import NoteSignals
+
+    out = Path(tasks[0]["path"]).parent
+    stop_file = out / f".sweep-stop-{os.getpid()}-{time.time_ns()}"
+    for task in tasks:
+        task["stop_file"] = str(stop_file)
     cluster = own_client = None
     try:
-        if client is None:
-            if scheduler is None:
-                # processes, not threads: each worker has its own Taichi runtime (and GIL)
-                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
-                own_client = Client(cluster)
-            else:
-                own_client = Client(scheduler)
-            client = own_client
-        futures = {}
-        for task in tasks:
-            # pure=False: a rerun of the same point is a new run, never a cached result
-            fut = client.submit(run_point, task, key=f"taichi_gran-sweep-{task['label']}-{time.time_ns()}",
-                                pure=False, retries=0)
-            futures[fut] = task
-        for fut in as_completed(futures):
-            task = futures[fut]
-            try:
-                summary = fut.result()
-            except Exception as e:  # the worker died (segfault, memory) or the task was lost
-                summary = _summary_stub(task, f"failed: worker error: {type(e).__name__}: {e}")
-            summaries[task["label"]] = summary
-            flush()  # after every point: an interrupted sweep keeps what finished
-            if callback is not None:
-                callback(summary)
+        with StopSignals() as signals:
+            if client is None:
+                if scheduler is None:
+                    # processes, not threads: each worker has its own Taichi runtime (and GIL)
+                    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None)
+                    own_client = Client(cluster)
+                    own_client.register_plugin(NoteSignals(), name=NoteSignals.name)
+                else:
+                    own_client = Client(scheduler)
+                client = own_client
+            futures = {}
+            for task in tasks:
+                # pure=False: a rerun of the same point is a new run, never a cached result
+                fut = client.submit(run_point, task, key=f"taichi_gran-sweep-{task['label']}-{time.time_ns()}",
+                                    pure=False, retries=0)
+                futures[fut] = task
+            progress = _Progress(len(tasks), sum(client.nthreads().values()) or n_workers)
+            remaining = dict(futures)
+            while remaining:
+                if signals.signum is not None and not stop_file.exists():
+                    stop_file.write_text(str(signals.signum))  # the running points checkpoint and return
+                done = [f for f in remaining if f.done()]
+                if not done:
+                    progress.tick()
+                    time.sleep(_WAIT_SECONDS)
+                    continue
+                for fut in done:
+                    task = remaining.pop(fut)
+                    try:
+                        summary = fut.result()
+                    except Exception as e:  # the worker died (segfault, memory) or the task was lost
+                        summary = _summary_stub(task, f"failed: worker error: {type(e).__name__}: {e}")
+                    summaries[task["label"]] = summary
+                    flush()  # after every point: an interrupted sweep keeps what finished
+                    if callback is not None and summary["status"] != "pending":
+                        callback(summary)
+                    progress.point_done(summary)
+            if signals.signum is not None:
+                states = [summaries[t["label"]]["status"] for t in tasks]
+                stopped = sum(st.startswith("interrupted") for st in states)
+                waiting = sum(st == "pending" for st in states)
+                raise SweepInterrupted(signals.signum, f"sweep stopped: {stopped} running point(s) checkpointed "
+                                                       f"and marked interrupted, {waiting} not started, in "
+                                                       f"{out / 'sweep.json'}; rerun the same sweep to continue")
     finally:
+        with contextlib.suppress(OSError):
+            stop_file.unlink()
         if own_client is not None:
             own_client.close()
         if cluster is not None:

@@ -269,3 +269,78 @@ def test_run_never_writes_over_its_initial_state(small_run, tmp_path, capsys):
     scene = {**FAST, "name": "start", "initial": {"source": "hdf5", "path": str(start)}}
     assert main(["run", _scene_file(tmp_path, scene), "--out", str(tmp_path), "--overwrite", "--quiet"]) == 2
     assert "is the input" in capsys.readouterr().err and start.read_bytes() == before
+
+
+# ------------------------------------------------------------------ 4. sweeps survive signals
+#: N = 40, 1000 steps a cycle: a few seconds a point, long enough to be signalled while running
+SWEEP = {"name": "tiny", "system": {"n": 40, "phi": 0.80, "seed": 3}, "contact": {"mu": 0.5},
+         "output": {"cycles": 300, "checkpoint_seconds": 1000.0}}
+
+
+def _start_sweep(tmp_path, **popen):
+    scene = _scene_file(tmp_path, SWEEP, "tiny.yaml")
+    out = tmp_path / "sweep"
+    argv = [sys.executable, "-m", "taichi_gran", "sweep", scene, "--set", "system.phi=0.78,0.80", "--out", str(out),
+            "--workers", "2"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+    files = [out / f"tiny__system.phi={phi}__seed=3.h5" for phi in ("0.78", "0.8")]
+    assert _wait_for(lambda: all(_frames_written(f) >= 2 for f in files), proc, timeout=240), \
+        proc.communicate()[1] if proc.poll() is not None else "no frames"
+    return proc, argv, out, files
+
+
+def _points(out):
+    return {p["label"]: p["status"] for p in json.loads((out / "sweep.json").read_text())["points"]}
+
+
+def test_sigterm_to_a_sweep_checkpoints_its_points_and_a_rerun_continues_them(tmp_path):
+    proc, argv, out, files = _start_sweep(tmp_path)
+    proc.send_signal(signal.SIGTERM)
+    stdout, err = proc.communicate(timeout=240)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "Traceback" not in stdout, err
+    assert err.count("interrupted: SIGTERM: sweep stopped: 2 running point(s) checkpointed") == 1, err
+    statuses = _points(out)
+    assert len(statuses) == 2 and all(s.startswith("interrupted: SIGTERM at step ") for s in statuses.values())
+    inodes = [f.stat().st_ino for f in files]
+    for f in files:
+        assert status(f).startswith("interrupted: SIGTERM at step ") and not lock_path(f).exists()
+        with h5py.File(f, "r") as h:
+            assert int(h["checkpoint"].attrs["step"]) == int(h.attrs["last_frame_step"]) < 300_000
+    assert not list(out.glob(".sweep-stop-*"))
+    rerun = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    assert set(_points(out).values()) == {"complete"}
+    assert [f.stat().st_ino for f in files] == inodes  # continued in place, not run again into a new file
+    for f in files:
+        assert frame_steps(f)[-1] == 300_000 and status(f) == "complete"
+    assert "sweep: 2/2 points finished, 0 running, 0 left" in rerun.stderr
+
+
+def test_ctrl_c_to_the_whole_process_group_stops_a_sweep_without_worker_tracebacks(tmp_path):
+    """Ctrl-C on a terminal signals the driver and its worker processes alike."""
+    proc, argv, out, files = _start_sweep(tmp_path, start_new_session=True)
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert all(s.startswith("interrupted: SIGINT at step ") for s in _points(out).values())
+    assert all(status(f).startswith("interrupted: SIGINT") for f in files)
+
+
+def test_sweep_progress_lines(caplog):
+    import logging
+
+    from taichi_gran import sweep
+
+    caplog.set_level(logging.INFO, logger="taichi_gran")
+    progress = sweep._Progress(total=5, slots=2)
+    progress.point_done({"status": "complete"})
+    progress.point_done({"status": "failed: step 3: ..."})
+    progress.tick()  # within PROGRESS_SECONDS: no line
+    progress.last -= sweep.PROGRESS_SECONDS
+    progress.tick()
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("sweep:")]
+    assert lines[0].startswith("sweep: 1/5 points finished, 2 running, 2 left, ETA ")
+    assert lines[1].startswith("sweep: 2/5 points finished (1 failed), 2 running, 1 left, ETA ")
+    assert len(lines) == 3 and lines[2].startswith("sweep: 2/5 points finished (1 failed)")
