@@ -1,4 +1,4 @@
-"""Command line: ``taichi-gran run | resume | analyze | plot | render | sweep | scenes | export``.
+"""Command line: ``taichi-gran run | resume | info | analyze | plot | render | sweep | scenes | export``.
 
 Every user error (bad scene, missing file, bad option value) ends with one clear message
 on stderr and exit status 2, never a traceback; a numerical blow-up exits with status 3
@@ -110,9 +110,26 @@ def _resume(args) -> int:
     return 0
 
 
+def _writable_run(path: str, what: str) -> None:
+    """Refuse, before any work, a run file that ``what`` cannot write: another process writes it
+    (our lock), or it is read-only (permissions, a read-only file system)."""
+    import os
+
+    from .runfile import RunFileError, holder
+
+    writer = holder(path)
+    if writer is not None:
+        raise RunFileError(f"{path}: being written by {writer}; {what} when that run has finished")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise RunFileError(f"{path}: read-only (no write permission, or a read-only file system): {what}; make "
+                           f"it writable, or work on a copy")
+
+
 def _analyze(args) -> int:
     from .analysis import analyze_file
 
+    for path in args.runs:  # all of them first: a refusal comes before any long computation
+        _writable_run(path, "analyze stores its results in the file's /analysis group")
     opts = {}
     if args.transient is not None:
         opts["transient"] = args.transient
@@ -172,6 +189,22 @@ def _scenes(args) -> int:
     return 0
 
 
+def _info(args) -> int:
+    """One line per run file (or ``--json``): status and writer, cycles done / target, speed, time
+    left, checkpoint, size, scene; exit 2 if a file cannot be read (the others are still shown)."""
+    import json
+
+    from .runfile.info import info_line, run_info
+
+    infos = [run_info(path) for path in args.runs]
+    if args.json:
+        print(json.dumps(infos, indent=1))
+    else:
+        for info in infos:
+            print(info_line(info))
+    return 2 if any(info["error"] is not None for info in infos) else 0
+
+
 def _export(args) -> int:
     from .export import export_run
 
@@ -206,6 +239,12 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--structure", help="override engine.structure: serial (one core), split (one system on "
                                            "all cores of an otherwise idle machine) or parallel")
         q.add_argument("--threads", type=int, help="override engine.threads")
+
+    inf = sub.add_parser("info", help="status, cycles done / target, speed, time left, checkpoint, size and scene "
+                                      "of run files (read-only; also while they are being written)")
+    inf.add_argument("runs", nargs="+", help="run files (.h5); one line each")
+    inf.add_argument("--json", action="store_true", help="a JSON list, one object per file, for scripts")
+    inf.set_defaults(func=_info)
 
     a = sub.add_parser("analyze", help="MSD, activity, S(q), OP and tau of run files (stored in /analysis)")
     a.add_argument("runs", nargs="+", help="run files (.h5); the results go into each file's /analysis group")

@@ -344,3 +344,86 @@ def test_sweep_progress_lines(caplog):
     assert lines[0].startswith("sweep: 1/5 points finished, 2 running, 2 left, ETA ")
     assert lines[1].startswith("sweep: 2/5 points finished (1 failed), 2 running, 1 left, ETA ")
     assert len(lines) == 3 and lines[2].startswith("sweep: 2/5 points finished (1 failed)")
+
+
+# ------------------------------------------------------------------ 5. taichi-gran info
+def test_info_of_a_complete_and_an_interrupted_run(tmp_path, capsys):
+    done = tmp_path / "done.h5"
+    assert main(["run", _scene_file(tmp_path), "--out", str(tmp_path), "--cycles", "3", "--quiet"]) == 0
+    (tmp_path / "fast.h5").rename(done)
+    stopped = tmp_path / "stopped.h5"
+    sim = Simulation(Scene.from_dict(FAST))
+    from taichi_gran.simulation import RunInterrupted
+
+    with pytest.raises(RunInterrupted):
+        sim.run(cycles=9, out=stopped, stop=iter([None, None, signal.SIGHUP]).__next__)
+    capsys.readouterr()
+    assert main(["info", str(done), str(stopped)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith(f"{done}: complete, cycle 3 of 3, ") and "steps/s" in lines[0]
+    assert "checkpoint at step 300 (cycle 3)" in lines[0] and "left" not in lines[0]
+    assert "scene fast: n=60 phi=0.8 F0=50 omega=62.8319 dt=0.001 mu=1" in lines[0]
+    assert lines[1].startswith(f"{stopped}: interrupted: SIGHUP at step 200, cycle 2 of 9, ") and " left" in lines[1]
+    assert main(["info", "--json", str(done), str(stopped), str(tmp_path / "missing.h5")]) == 2
+    infos = json.loads(capsys.readouterr().out)
+    assert [i["status"] for i in infos] == ["complete", "interrupted: SIGHUP at step 200", None]
+    assert infos[0]["cycles_done"] == 3 and infos[0]["target_cycles"] == 3 and infos[0]["target_from"] == "file"
+    assert infos[1]["checkpoint_step"] == 200 and infos[1]["time_left_s"] > 0 and infos[1]["writer"] is None
+    assert infos[0]["size_bytes"] == done.stat().st_size and infos[0]["parameters"]["n"] == 60
+    assert infos[2]["error"].endswith("no such file")
+
+
+def test_info_of_a_run_being_written_with_hdf5_locking_on(tmp_path):
+    """HDF5's lock keeps readers out of a file a writer holds: info still reports it, naming the writer."""
+    scene = _scene_file(tmp_path, SLOW, "slow.yaml")
+    env = {k: v for k, v in os.environ.items() if k != "HDF5_USE_FILE_LOCKING"}
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_gran", "run", scene, "--out", str(tmp_path), "--quiet"],
+                            stderr=subprocess.PIPE, text=True, env=env)
+    run = tmp_path / "slow.h5"
+    try:
+        assert _wait_for(lambda: _frames_written(run) >= 2, proc)
+        with pytest.raises(OSError, match="unable to lock file"):  # what a plain reader meets
+            h5py.File(run, "r", locking=True)
+        p = cli("info", run, env=env)
+        assert p.returncode == 0, p.stderr
+        assert p.stdout.startswith(f"{run}: running (being written by pid {proc.pid} on host "), p.stdout
+        assert "of 100000" in p.stdout and "Traceback" not in p.stderr
+        p = cli("analyze", run, env=env)  # refused before any work, naming the writer
+        assert p.returncode == 2 and f"being written by pid {proc.pid}" in p.stderr, p.stderr
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=120)
+
+
+# ------------------------------------------------------------------ 6. messages that name the real problem
+def test_a_truncated_file_is_called_truncated_not_locked(small_run, tmp_path, capsys):
+    cut = tmp_path / "cut.h5"
+    data = small_run.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RunFileError) as e:
+        Simulation.from_checkpoint(cut)
+    assert "truncated" in str(e.value) and "lock" not in str(e.value).replace("sblock", "")
+    assert main(["info", str(cut)]) == 2
+    assert "truncated" in capsys.readouterr().out
+
+
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A folder on a read-only file system (as root, permissions alone do not stop a write)."""
+    mnt = tmp_path / "ro"
+    mnt.mkdir()
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {p.stderr.strip()}")
+    yield mnt
+    subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_analyze_of_a_read_only_run_says_read_only(small_run, read_only_dir, capsys):
+    run = read_only_dir / "r.h5"
+    run.write_bytes(small_run.read_bytes())
+    assert subprocess.run(["mount", "-o", "remount,ro", str(read_only_dir)]).returncode == 0
+    assert main(["analyze", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "read-only" in err and "being written" not in err, err

@@ -74,25 +74,53 @@ def checked_read(h: h5py.File, key: str, selection=(), path=None):
     return CheckedDataset(h[key], path or h.filename)[selection]
 
 
-def open_run(path) -> h5py.File:
+def is_lock_refusal(exc: OSError) -> bool:
+    """Whether h5py refused to open a file because HDF5's file lock is held (a writer has it open).
+
+    (Not a bare 'lock' in the text: a truncated file's message says 'sblock->base_addr'.)
+    """
+    return "unable to lock file" in str(exc).lower()
+
+
+def open_error(path, exc: OSError) -> RunFileError:
+    """The error for a file h5py cannot open: truncated, held by a writer (ours named from its lock
+    file, see :mod:`taichi_gran.runfile.lock`), or not HDF5."""
+    from .lock import holder
+
+    p = os.fspath(path)
+    text = str(exc).strip()
+    if "truncated file" in text:
+        return RunFileError(f"{p}: truncated (cannot open as HDF5: {text}): the file is shorter than its own header "
+                            f"says (a copy or download cut short, a disk that filled up, or a writer killed while "
+                            f"it made the file); restore it from a good copy, or run it again")
+    if is_lock_refusal(exc):
+        writer = holder(p)
+        who = f"being written by {writer}" if writer else "open for writing in another process (HDF5's file lock)"
+        return RunFileError(f"{p}: {who}; wait for it to finish (taichi-gran info {p} shows how far it is), or "
+                            f"read it as it is with HDF5_USE_FILE_LOCKING=FALSE")
+    return RunFileError(f"{p} is not a taichi_gran run: not a readable HDF5 file (cannot open as HDF5: {text}); "
+                        f"not an HDF5 file, or one whose writer was killed while it made it?")
+
+
+def open_run(path, locking: bool | None = None) -> h5py.File:
     """Open a run file read-only, refusing a file that is missing, not HDF5 or not a run.
 
+    Args:
+        path: the run file.
+        locking: h5py's ``locking`` (None: HDF5's default, ``$HDF5_USE_FILE_LOCKING``); False reads
+            a file a writer holds open (what ``taichi-gran info`` does: it only looks).
+
     Raises:
-        RunFileError: the message names the file and what is wrong (the missing datasets).
+        RunFileError: the message names the file and what is wrong (truncated, being written by a
+            named process, not HDF5, the missing datasets).
     """
     p = os.fspath(path)
     if not os.path.exists(p):
         raise RunFileError(f"{p}: no such file")
     try:
-        h = h5py.File(p, "r")
+        h = h5py.File(p, "r") if locking is None else h5py.File(p, "r", locking=locking)
     except OSError as e:
-        if "lock" in str(e).lower():
-            hint = ("; the file is locked by a writer (run still going?): wait for it, or read with "
-                    "HDF5_USE_FILE_LOCKING=FALSE")
-        else:
-            hint = "; not an HDF5 file, or still being written?"
-        raise RunFileError(f"{p} is not a taichi_gran run: not a readable HDF5 file (cannot open as HDF5: "
-                           f"{str(e).strip()}){hint}") from None
+        raise open_error(p, e) from None
     missing = [k for k in REQUIRED if k not in h]
     if missing:
         h.close()
