@@ -327,6 +327,22 @@ def main(argv=None) -> int:
         log.removeHandler(handler)
 
 
+#: integer options and the range they accept (4096: far above any core or worker count here, and a
+#: typo's 10**6 workers or seeds would start that many processes or runs)
+BOUNDS = {"threads": (1, 4096), "workers": (1, 4096), "seeds": (1, 4096)}
+
+
+def _check_options(args) -> None:
+    """Refuse out-of-range counts and an empty ``--out`` before a command starts (exit 2)."""
+    for name, (lo, hi) in BOUNDS.items():
+        value = getattr(args, name, None)
+        if value is not None and not lo <= value <= hi:
+            raise ValueError(f"--{name} = {value}: must be an integer from {lo} to {hi}")
+    out = getattr(args, "out", None)
+    if out is not None and not str(out).strip():
+        raise ValueError(f"--out = {out!r}: give a folder or file name (leave --out out for the default)")
+
+
 def _dispatch(args) -> int:
     """Run the chosen command; map its errors to one line on stderr and an exit status."""
     try:
@@ -338,6 +354,7 @@ def _dispatch(args) -> int:
         return 1
 
     try:
+        _check_options(args)
         return args.func(args)
     except SimulationError as e:
         print(f"taichi-gran: error: {e}", file=sys.stderr)

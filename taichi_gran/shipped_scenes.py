@@ -7,12 +7,14 @@ scene named by its file stem (``quickstart`` for ``quickstart.yaml``). They are 
 a wheel installed anywhere.
 
 A scene argument on the command line is a path first: :func:`resolve_scene_path` returns an
-existing file as it is, and only otherwise looks for a shipped scene of that name.
+existing file as it is (``NAME.yaml`` for a bare ``NAME``: the copy ``scenes copy`` made), and
+only otherwise looks for a shipped scene of that name.
 """
 from __future__ import annotations
 
 import atexit
 import contextlib
+import logging
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -27,6 +29,7 @@ __all__ = ["PACKAGE", "shipped_scenes", "describe", "resolve_scene_path", "copy_
 #: The package whose data files are the shipped scenes.
 PACKAGE = "taichi_gran.scenes"
 _SUFFIX = ".yaml"
+log = logging.getLogger(__name__)
 # Keeps resources that had to be extracted to a temporary file (zip installs) until exit.
 _extracted = contextlib.ExitStack()
 atexit.register(_extracted.close)
@@ -69,7 +72,9 @@ def resolve_scene_path(arg: str | Path) -> Path:
 
     Args:
         arg: a path to a scene file, or the name of a shipped scene (``quickstart`` or
-            ``quickstart.yaml``). A file that exists wins over a shipped scene of the same name.
+            ``quickstart.yaml``). A file that exists wins over a shipped scene of the same name,
+            and so does ``NAME.yaml`` for a bare ``NAME`` (the file ``taichi-gran scenes copy NAME``
+            wrote; a log line says it is used).
 
     Returns:
         Path: the file to read (a shipped scene's installed file; extracted to a temporary
@@ -81,6 +86,12 @@ def resolve_scene_path(arg: str | Path) -> Path:
     path = Path(arg)
     if path.is_file():
         return path
+    local = path.with_name(path.name + _SUFFIX)
+    if not path.suffix and local.is_file():
+        # `scenes copy quickstart` then `run quickstart`: the copy, edited or not, is what is meant
+        if path.name in shipped_scenes():
+            log.info("%s: using the file %s here, not the shipped scene of that name", arg, local)
+        return local
     if path.exists() and _stem(str(arg)) not in shipped_scenes():
         return path  # a folder, say: reading it gives the error that names it
     resource = _lookup(str(arg))

@@ -427,3 +427,37 @@ def test_analyze_of_a_read_only_run_says_read_only(small_run, read_only_dir, cap
     assert main(["analyze", str(run)]) == 2
     err = capsys.readouterr().err
     assert "read-only" in err and "being written" not in err, err
+
+
+# ------------------------------------------------------------------ 7. the local copy of a scene; option bounds
+def test_run_quickstart_prefers_the_copy_scenes_copy_made(tmp_path, monkeypatch, caplog):
+    import logging
+
+    from taichi_gran.shipped_scenes import resolve_scene_path
+
+    monkeypatch.chdir(tmp_path)
+    shipped = resolve_scene_path("quickstart")
+    assert main(["scenes", "copy", "quickstart"]) == 0
+    edited = Path("quickstart.yaml")
+    edited.write_text(edited.read_text().replace("name: quickstart", "name: edited"))
+    caplog.set_level(logging.INFO, logger="taichi_gran")
+    assert resolve_scene_path("quickstart") == edited != shipped
+    assert "using the file quickstart.yaml here, not the shipped scene" in caplog.text
+    assert Scene.from_yaml(resolve_scene_path("quickstart"))["name"] == "edited"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", "quickstart", "--threads", "0"], "--threads = 0: must be an integer from 1 to 4096"),
+    (["resume", "x.h5", "--threads", "100000"], "--threads = 100000: must be an integer from 1 to 4096"),
+    (["sweep", "quickstart", "--workers", "0"], "--workers = 0: must be an integer from 1 to 4096"),
+    (["sweep", "quickstart", "--seeds", "5000"], "--seeds = 5000: must be an integer from 1 to 4096"),
+    (["sweep", "quickstart", "--out", ""], "--out = '': give a folder or file name"),
+    (["run", "quickstart", "--out", " "], "--out = ' ': give a folder or file name"),
+    (["render", "x.h5", "--out", ""], "--out = '': give a folder or file name"),
+])
+def test_option_bounds_are_one_line_errors(argv, words, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1, err
+    assert not any(tmp_path.iterdir())  # nothing was started or written
