@@ -118,7 +118,8 @@ def test_full_disk(small_disk, tmp_path, monkeypatch, capsys):
     n = read_run(run).frames.shape[0]
     assert 1 < n < 201 and read_frame(run, -1)["step"] == 100 * (n - 1)
     before = frames(run)
-    assert main(["resume", str(run), "--quiet"]) == 4  # goes on in the room the reserve gave back, then stops
+    # refused before it drops the frames after the checkpoint that it has not the room to write again
+    assert main(["resume", str(run), "--quiet"]) == 4
     assert "not enough free space" in capsys.readouterr().err
     assert status(run).startswith("failed: ")
     after = frames(run)
@@ -256,9 +257,17 @@ def test_checkpoint_at_frame_0_and_every_checkpoint_seconds(tmp_path):
 
 
 # ------------------------------------------------------------------ resume and overwrite
-def test_resume_without_cycles_goes_to_the_scenes_total(tmp_path):
+def test_resume_without_cycles_goes_to_the_runs_target(tmp_path):
+    """To the target stored when the run started (here the scene's 4 cycles), not past it."""
     run = tmp_path / "r.h5"
-    Simulation(Scene.from_dict(FAST)).run(cycles=1, out=run)
+    sim = Simulation(Scene.from_dict(FAST))
+
+    def crash_after_the_first_cycle():
+        if sim.state.step:
+            raise SimulationError("a crash")
+
+    with pytest.raises(SimulationError):
+        sim.run(out=run, stop=crash_after_the_first_cycle)
     assert main(["resume", str(run), "--quiet"]) == 0
     with h5py.File(run, "r") as h:
         assert list(h["particles/all/position/step"][...]) == [0, 100, 200, 300, 400]
@@ -400,6 +409,7 @@ def _to_previous_tracer_layout(path):
                                fletcher32=True)
         old.attrs["samples_written"] = new.attrs["samples_written"]
         del h["particles/tracers"]
+        del h.attrs["target_step"]  # nor did it store the run's target: a resume goes to the scene's cycles
 
 
 def test_runs_with_the_previous_tracer_layout_are_read_rendered_and_resumed(tmp_path):

@@ -231,7 +231,12 @@ class RunWriter:
         """Open an existing run to continue it: drop what follows the checkpoint's step, mark it running."""
         self._file = self.path
         self.checkpoint_step = state.step  # a resume starts from the file's checkpoint
-        self._check_room("the next frame and checkpoint", self._frame_bytes + self._checkpoint_bytes)
+        # the frames after the checkpoint are dropped and computed again: refuse, before any is dropped,
+        # a resume that has not the room to write them all again (nothing written is ever lost)
+        again = self._frames_after(state.step)
+        what = (f"the {again} frames after the checkpoint (step {state.step}) again, and a checkpoint" if again
+                else "the next frame and checkpoint")
+        self._check_room(what, max(1, again) * self._frame_bytes + self._checkpoint_bytes)
         try:
             self.h5 = h5py.File(self.path, "r+", rdcc_nbytes=0)
         except OSError as e:
@@ -251,6 +256,16 @@ class RunWriter:
             self._fail("the resumed file's frames", e)
             self.close("failed: cannot truncate the frames after the checkpoint")
             raise RunWriteError(self.failed) from None
+
+    def _frames_after(self, step: int) -> int:
+        """Recorded frames of the file after ``step`` (0 if it cannot tell: the open then says why)."""
+        try:
+            with h5py.File(self.path, "r", locking=False) as h:
+                n = int(h.attrs.get("frames_written", h["particles/all/position/step"].shape[0]))
+                steps = h["particles/all/position/step"][:n]
+        except (OSError, KeyError, ValueError):
+            return 0
+        return int(np.count_nonzero(steps > step))
 
     def _create_layout(self, scene, state, tracer_ids) -> None:
         """The groups, attributes and empty frame datasets of a new run file (``docs/file-layout.md``)."""
