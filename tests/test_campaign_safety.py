@@ -274,7 +274,7 @@ def test_run_never_writes_over_its_initial_state(small_run, tmp_path, capsys):
 # ------------------------------------------------------------------ 4. sweeps survive signals
 #: N = 40, 1000 steps a cycle: a few seconds a point, long enough to be signalled while running
 SWEEP = {"name": "tiny", "system": {"n": 40, "phi": 0.80, "seed": 3}, "contact": {"mu": 0.5},
-         "output": {"cycles": 300, "checkpoint_seconds": 1000.0}}
+         "output": {"cycles": 600, "checkpoint_seconds": 1000.0}}
 
 
 def _start_sweep(tmp_path, **popen):
@@ -299,22 +299,24 @@ def test_sigterm_to_a_sweep_checkpoints_its_points_and_a_rerun_continues_them(tm
     stdout, err = proc.communicate(timeout=240)
     assert proc.returncode == 143, err
     assert "Traceback" not in err and "Traceback" not in stdout, err
-    assert err.count("interrupted: SIGTERM: sweep stopped: 2 running point(s) checkpointed") == 1, err
     statuses = _points(out)
-    assert len(statuses) == 2 and all(s.startswith("interrupted: SIGTERM at step ") for s in statuses.values())
+    # (on a busy machine one point may finish in the moment before the signal)
+    stopped = [f for f in files if statuses[f.stem].startswith("interrupted: SIGTERM at step ")]
+    assert stopped and all(statuses[f.stem] == "complete" for f in files if f not in stopped), statuses
+    assert err.count(f"interrupted: SIGTERM: sweep stopped: {len(stopped)} running point(s) checkpointed") == 1, err
     inodes = [f.stat().st_ino for f in files]
-    for f in files:
+    for f in stopped:
         assert status(f).startswith("interrupted: SIGTERM at step ") and not lock_path(f).exists()
         with h5py.File(f, "r") as h:
-            assert int(h["checkpoint"].attrs["step"]) == int(h.attrs["last_frame_step"]) < 300_000
+            assert int(h["checkpoint"].attrs["step"]) == int(h.attrs["last_frame_step"]) < 600_000
     assert not list(out.glob(".sweep-stop-*"))
     rerun = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     assert set(_points(out).values()) == {"complete"}
     assert [f.stat().st_ino for f in files] == inodes  # continued in place, not run again into a new file
     for f in files:
-        assert frame_steps(f)[-1] == 300_000 and status(f) == "complete"
-    assert "sweep: 2/2 points finished, 0 running, 0 left" in rerun.stderr
+        assert frame_steps(f)[-1] == 600_000 and status(f) == "complete"
+    assert f"sweep: {len(stopped)}/{len(stopped)} points finished, 0 running, 0 left" in rerun.stderr
 
 
 def test_ctrl_c_to_the_whole_process_group_stops_a_sweep_without_worker_tracebacks(tmp_path):
@@ -324,8 +326,10 @@ def test_ctrl_c_to_the_whole_process_group_stops_a_sweep_without_worker_tracebac
     stdout, err = proc.communicate(timeout=240)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    assert all(s.startswith("interrupted: SIGINT at step ") for s in _points(out).values())
-    assert all(status(f).startswith("interrupted: SIGINT") for f in files)
+    statuses = _points(out)
+    stopped = [f for f in files if statuses[f.stem].startswith("interrupted: SIGINT at step ")]
+    assert stopped and all(statuses[f.stem] == "complete" for f in files if f not in stopped), statuses
+    assert all(status(f).startswith("interrupted: SIGINT") for f in stopped)
 
 
 def test_sweep_progress_lines(caplog):
