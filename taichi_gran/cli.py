@@ -1,4 +1,4 @@
-"""Command line: ``taichi-gran run | resume | analyze | plot | render | sweep | scenes | export``.
+"""Command line: ``taichi-gran run | resume | info | analyze | plot | render | sweep | scenes | export``.
 
 Every user error (bad scene, missing file, bad option value) ends with one clear message
 on stderr and exit status 2, never a traceback; a numerical blow-up exits with status 3
@@ -53,6 +53,7 @@ def _run(args) -> int:
     from .scene import Scene
     from .shipped_scenes import resolve_scene_path
     from .simulation import Simulation
+    from .outputs import check_output
     from .runfile import run_file_path
 
     scene = Scene.from_yaml(resolve_scene_path(args.scene))
@@ -62,6 +63,10 @@ def _run(args) -> int:
     if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     out = run_file_path(scene, args.out)  # refuses an output.file outside --out
+    inputs = [scene.source] if scene.source else []
+    if scene["initial"]["source"] in ("hdf5", "lammps") and scene["initial"]["path"]:
+        inputs.append(scene["initial"]["path"])
+    check_output(out, [p for p in inputs if Path(p).exists()], overwrite=True)  # never an input, even so
     sim = Simulation(scene)
     cycles = scene["output"]["cycles"] if args.cycles is None else args.cycles
     print(f"taichi-gran: {scene['name']}: N = {sim.state.n}, box {sim.state.box[0]:.4g} x {sim.state.box[1]:.4g}, "
@@ -75,27 +80,56 @@ def _run(args) -> int:
 
 
 def _resume(args) -> int:
-    """Continue from the checkpoint: ``--cycles N`` more cycles, or (without it) up to the scene's
-    ``output.cycles`` in all, so that a batch script can always say ``resume || run``."""
+    """Continue from the checkpoint up to the run's own target (the ``--cycles`` it was started
+    with, stored in the file; the scene's ``output.cycles`` for files written before), or
+    ``--cycles N`` more cycles after its last recorded frame (the new target), so that a batch
+    script can always say ``resume || run``."""
     from .simulation import Simulation
 
     if args.cycles is not None and args.cycles < 0:
         raise ValueError(f"--cycles = {args.cycles}: must be >= 0")
     sim = Simulation.from_checkpoint(args.run, engine=_engine_overrides(args))
     spc = sim.scene.steps_per_cycle
+    step = sim.state.step
     if args.cycles is not None:
-        steps = args.cycles * spc
+        steps = sim.steps_for_more(args.cycles)
+        if (sim.last_frame_step or 0) > step:  # a fall-back to an older checkpoint, or killed after it
+            print(f"taichi-gran: {args.run}: resuming from the checkpoint at cycle {step / spc:g}; the file's "
+                  f"frames go to cycle {sim.last_frame_step / spc:g}, and --cycles {args.cycles} counts from "
+                  f"there: to cycle {(step + steps) / spc:g}", file=sys.stderr)
     else:
         steps = sim.steps_left()
+        target = sim.target_step()
+        where = "its target" if sim.stored_target_step is not None else "the scene's output.cycles"
+        if steps == 0:
+            print(f"taichi-gran: {args.run}: at {where} already (cycle {step / spc:g} of {target / spc:g}); "
+                  f"nothing to run (resume --cycles N adds N more)", file=sys.stderr)
     sim.run(steps=steps, out=args.run, append=True, progress=not args.quiet)
     print(f"taichi-gran: resumed {args.run} to step {sim.state.step} (cycle {sim.state.step / spc:g})",
           file=sys.stderr)
     return 0
 
 
+def _writable_run(path: str, what: str) -> None:
+    """Refuse, before any work, a run file that ``what`` cannot write: another process writes it
+    (our lock), or it is read-only (permissions, a read-only file system)."""
+    import os
+
+    from .runfile import RunFileError, holder
+
+    writer = holder(path)
+    if writer is not None:
+        raise RunFileError(f"{path}: being written by {writer}; {what} when that run has finished")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise RunFileError(f"{path}: read-only (no write permission, or a read-only file system): {what}; make "
+                           f"it writable, or work on a copy")
+
+
 def _analyze(args) -> int:
     from .analysis import analyze_file
 
+    for path in args.runs:  # all of them first: a refusal comes before any long computation
+        _writable_run(path, "analyze stores its results in the file's /analysis group")
     opts = {}
     if args.transient is not None:
         opts["transient"] = args.transient
@@ -110,8 +144,10 @@ def _analyze(args) -> int:
 
 
 def _plot(args) -> int:
+    from .outputs import check_output
     from .plots import plot
 
+    check_output(args.out, args.runs, overwrite=args.overwrite)  # never a run file, nor a file by surprise
     plot(args.kind, args.runs, args.out)
     print(f"taichi-gran: wrote {args.out}", file=sys.stderr)
     return 0
@@ -121,7 +157,7 @@ def _render(args) -> int:
     from .render import render_run
 
     files = render_run(args.run, frames=args.frames, out_dir=args.out, size=args.size, color=args.color,
-                       video=args.video)
+                       video=args.video, overwrite=args.overwrite)
     print(f"taichi-gran: wrote {len(files)} files to {args.out}", file=sys.stderr)
     return 0
 
@@ -153,10 +189,26 @@ def _scenes(args) -> int:
     return 0
 
 
+def _info(args) -> int:
+    """One line per run file (or ``--json``): status and writer, cycles done / target, speed, time
+    left, checkpoint, size, scene; exit 2 if a file cannot be read (the others are still shown)."""
+    import json
+
+    from .runfile.info import info_line, run_info
+
+    infos = [run_info(path) for path in args.runs]
+    if args.json:
+        print(json.dumps(infos, indent=1))
+    else:
+        for info in infos:
+            print(info_line(info))
+    return 2 if any(info["error"] is not None for info in infos) else 0
+
+
 def _export(args) -> int:
     from .export import export_run
 
-    out, count = export_run(args.run, args.format, args.out, frames=args.frames)
+    out, count = export_run(args.run, args.format, args.out, frames=args.frames, overwrite=args.overwrite)
     log.info("wrote %d frame%s of %s to %s (%s)", count, "" if count == 1 else "s", args.run, out, args.format)
     return 0
 
@@ -188,6 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
                                            "all cores of an otherwise idle machine) or parallel")
         q.add_argument("--threads", type=int, help="override engine.threads")
 
+    inf = sub.add_parser("info", help="status, cycles done / target, speed, time left, checkpoint, size and scene "
+                                      "of run files (read-only; also while they are being written)")
+    inf.add_argument("runs", nargs="+", help="run files (.h5); one line each")
+    inf.add_argument("--json", action="store_true", help="a JSON list, one object per file, for scripts")
+    inf.set_defaults(func=_info)
+
     a = sub.add_parser("analyze", help="MSD, activity, S(q), OP and tau of run files (stored in /analysis)")
     a.add_argument("runs", nargs="+", help="run files (.h5); the results go into each file's /analysis group")
     a.add_argument("--transient", type=int,
@@ -198,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="the paper's figure types as PNG")
     pl.add_argument("kind", help="fig2, fig3, fig4a, fig4bc, fig5, fig7, fig9 or fig10")
     pl.add_argument("runs", nargs="+", help="run files (.h5) to draw (one for fig2, fig3, fig7; several for the rest)")
-    pl.add_argument("--out", required=True, help="PNG file")
+    pl.add_argument("--out", required=True, help="PNG file (never one of the run files)")
+    pl.add_argument("--overwrite", action="store_true", help="replace an existing PNG file")
     pl.set_defaults(func=_plot)
 
     rd = sub.add_parser("render", help="render frames of a run file to a PNG sequence (offscreen)")
@@ -208,6 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--size", type=int, default=1000, help="pixels of the longer box side")
     rd.add_argument("--color", default="species", help="species, displacement or speed")
     rd.add_argument("--video", choices=["mp4", "gif"], help="also write a video of the sequence")
+    rd.add_argument("--overwrite", action="store_true", help="replace images or a video of the same names in --out")
     rd.set_defaults(func=_render)
 
     sw = sub.add_parser("sweep", help="run a parameter sweep of a scene on a Dask cluster (local by default)")
@@ -239,7 +299,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "sphere: LAMMPS read_data, OVITO), lammps-dump (OVITO, VMD) or xyz (extended XYZ)")
     ex.add_argument("--frames", help="'all', '-1', '0,10,20' or 'start:stop:step' "
                                      "(default: all; the last frame for lammps-data)")
-    ex.add_argument("--out", required=True, help="output file")
+    ex.add_argument("--out", required=True, help="output file (never the run file)")
+    ex.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     ex.set_defaults(func=_export)
 
     from .reproduce import add_parser as add_reproduce_parser
@@ -266,6 +327,22 @@ def main(argv=None) -> int:
         log.removeHandler(handler)
 
 
+#: integer options and the range they accept (4096: far above any core or worker count here, and a
+#: typo's 10**6 workers or seeds would start that many processes or runs)
+BOUNDS = {"threads": (1, 4096), "workers": (1, 4096), "seeds": (1, 4096)}
+
+
+def _check_options(args) -> None:
+    """Refuse out-of-range counts and an empty ``--out`` before a command starts (exit 2)."""
+    for name, (lo, hi) in BOUNDS.items():
+        value = getattr(args, name, None)
+        if value is not None and not lo <= value <= hi:
+            raise ValueError(f"--{name} = {value}: must be an integer from {lo} to {hi}")
+    out = getattr(args, "out", None)
+    if out is not None and not str(out).strip():
+        raise ValueError(f"--out = {out!r}: give a folder or file name (leave --out out for the default)")
+
+
 def _dispatch(args) -> int:
     """Run the chosen command; map its errors to one line on stderr and an exit status."""
     try:
@@ -277,6 +354,7 @@ def _dispatch(args) -> int:
         return 1
 
     try:
+        _check_options(args)
         return args.func(args)
     except SimulationError as e:
         print(f"taichi-gran: error: {e}", file=sys.stderr)

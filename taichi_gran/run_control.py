@@ -9,6 +9,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from typing import Callable
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -43,6 +44,17 @@ class StopSignals:
     """
 
     NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+    def __init__(self, poll: Callable[[], int | None] | None = None):
+        #: another source of stop requests (a sweep's stop file, read in a worker thread)
+        self._poll = poll
+        self.signum = None
+
+    def poll(self) -> int | None:
+        """The signal the run should stop on, if any: one that arrived, or one ``poll`` reports."""
+        if self.signum is None and self._poll is not None:
+            self.signum = self._poll()
+        return self.signum
 
     def __enter__(self):
         self.signum = None
@@ -86,3 +98,17 @@ class CheckpointSchedule:
         if self.enabled:
             self.writer.write_checkpoint(state)
             self.frames, self.last = 0, time.monotonic()
+
+
+class SweepInterrupted(RunInterrupted):
+    """A sweep stopped on SIGINT, SIGTERM or SIGHUP: its running points checkpointed and are marked
+    ``interrupted`` in ``sweep.json``; a rerun of the same sweep continues them.
+
+    Attributes:
+        signum, exit_code: as :class:`RunInterrupted` (128 + signum).
+    """
+
+    def __init__(self, signum: int, message: str):
+        self.signum, self.step, self.path = signum, None, None
+        self.exit_code = 128 + signum
+        KeyboardInterrupt.__init__(self, f"{signal.Signals(signum).name}: {message}")
