@@ -160,7 +160,7 @@ fix             drive driven addforce 0.0 v_f 0.0
 fix             twod all enforce2d
 thermo          {thermo}
 timer           timeout {timeout} every 100
-run             {nsteps}
+{warmup_run}run             {nsteps}
 """
 
 
@@ -171,10 +171,12 @@ LAMMPS_TIMEOUT_S = 60
 
 
 def write_lammps_input(path, data, nsteps, mu=1.0, F0=50.0, gamma_v=50.0, dt=0.001, skin=0.3, kn=1000.0,
-                       gamma_n=0.5, timeout=None):
+                       gamma_n=0.5, timeout=None, warmup=0):
+    """``warmup`` > 0: a first ``run warmup`` before the timed run (parse_lammps_log reads the last Loop time)."""
+    warmup_run = f"run             {warmup}\n" if warmup else ""
     Path(path).write_text(LAMMPS_INPUT.format(data=data, skin=skin, dt=dt, kn=kn, gamma_n=gamma_n, mu=mu, F0=F0,
                                               gamma_v=gamma_v, nsteps=nsteps, thermo=max(nsteps, 1),
-                                              timeout=int(timeout or LAMMPS_TIMEOUT_S)))
+                                              timeout=int(timeout or LAMMPS_TIMEOUT_S), warmup_run=warmup_run))
 
 
 def lammps_command(mode, infile, logfile):
@@ -190,10 +192,12 @@ def lammps_command(mode, infile, logfile):
     raise ValueError(mode)
 
 
-def start_lammps(mode, infile, logfile, cwd):
+def start_lammps(mode, infile, logfile, cwd, cpus=None):
+    """Start LAMMPS; ``cpus``: pin it (and every process it starts) to these CPUs."""
     argv, nthr = lammps_command(mode, infile, logfile)
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
     return subprocess.Popen(argv, cwd=cwd, env=lammps_env(nthr), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+                            stderr=subprocess.PIPE, preexec_fn=pin)
 
 
 def wait_rusage(proc):
@@ -211,6 +215,8 @@ def parse_lammps_log(logfile):
         raise RuntimeError(f"{logfile}: no 'Loop time' line (LAMMPS failed?)\n{text[-2000:]}")
     t, procs, steps, atoms = loops[-1]
     out = dict(loop_time=float(t), procs=int(procs), steps=int(steps), atoms=int(atoms))
+    m = re.search(r"^LAMMPS \((.+?)\)", text, flags=re.M)
+    out["version"] = m.group(1) if m else None
     m = re.findall(r"Neighbor list builds = (\d+)", text)
     out["rebuilds"] = int(m[-1]) if m else None
     m = re.findall(r"Per MPI rank memory allocation \(min/avg/max\) = ([0-9.]+) \| ([0-9.]+) \| ([0-9.]+) Mbytes",
@@ -239,9 +245,10 @@ def run_worker(script, args, timeout=1800, stdin_text=None):
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def start_worker(script, args):
+def start_worker(script, args, stderr=subprocess.PIPE):
+    """``stderr``: a file for long-lived workers (a PIPE nobody reads blocks the worker once full)."""
     cmd = [sys.executable, str(script), "--worker", json.dumps(args)]
-    return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=stderr, text=True)
 
 
 def emit(obj):
