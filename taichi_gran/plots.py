@@ -27,6 +27,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 from . import analysis as _an
+from .scene import NOT_THE_RUN
 from .analysis import AnalysisError
 
 __all__ = [
@@ -116,7 +117,7 @@ def _label_f0(run: _an.RunData) -> str:
 
 # Scene keys that say how a run was computed or written, not what it simulates: never in a legend.
 _NOT_PHYSICS_SECTIONS = ("output", "engine")
-_NOT_PHYSICS_KEYS = ("name", "initial.path", "initial.frame")
+_NOT_PHYSICS_KEYS = ("name", "initial.path", "initial.frame") + tuple(f"integration.{k}" for k in NOT_THE_RUN)
 # Mathtext symbols of the scene keys that have one in the paper.
 _SYMBOLS = {
     "system.phi": r"\phi", "system.n": "N", "drive.F0": "F_0", "drive.omega": r"\omega", "drive.Fc": "F_c",

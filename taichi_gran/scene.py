@@ -118,6 +118,10 @@ INTEGRATION = {
     "max_overlap": Key(FLOAT, 0.5, lambda x: 0 < x < 2, "0 < max_overlap < 2 (fraction of the smaller radius)"),
     "resort_every": Key(int, 100, _nonneg, "an integer >= 0 (frames between spatial re-sorts; 0 = never)"),
 }
+#: Integration keys that do not make another run: the Δt acceptance keys (never the trajectory) and the
+#: performance knobs (the skin, the history table's capacity, the re-sort interval) that, like the engine,
+#: change the trajectory in round-off only. A sweep matches a stored run without them; legends leave them out.
+NOT_THE_RUN = ("dt_safety", "allow_unstable_dt", "skin", "neighbor_capacity", "resort_every")
 ENGINE = {
     "arch": Key(str, "cpu", lambda s: s in ("cpu", "gpu"), "'cpu' or 'gpu'"),
     "threads": Key(int, None, _pos, "a positive integer or null", nullable=True),

@@ -33,7 +33,7 @@ from typing import Any, Callable, Iterable
 
 import yaml
 
-from .scene import PLATE, SECTIONS, Scene, SceneError, load_yaml, resolve
+from .scene import NOT_THE_RUN, PLATE, SECTIONS, Scene, SceneError, load_yaml, resolve
 
 log = logging.getLogger(__name__)
 
@@ -341,16 +341,11 @@ def _same_run(stored: dict, scene_data: dict) -> bool:
     return _trajectory_keys(stored) == _trajectory_keys(scene_data)
 
 
-#: Integration keys that do not make another run: the Δt acceptance keys (never the trajectory) and the
-#: performance knobs (the skin, the history table's capacity, the re-sort interval) that, like the engine,
-#: change the trajectory in round-off only. A resumed run keeps its own file's values, so it stays bit-identical.
-_NOT_THE_RUN = ("dt_safety", "allow_unstable_dt", "skin", "neighbor_capacity", "resort_every")
-
-
 def _trajectory_keys(data: dict) -> dict:
-    """The scene without what does not make another run (the engine and :data:`_NOT_THE_RUN`)."""
+    """The scene without what does not make another run (the engine and :data:`~taichi_gran.scene.NOT_THE_RUN`;
+    a resumed run keeps its own file's values, so it stays bit-identical)."""
     out = {k: v for k, v in data.items() if k != "engine"}
-    out["integration"] = {k: v for k, v in data["integration"].items() if k not in _NOT_THE_RUN}
+    out["integration"] = {k: v for k, v in data["integration"].items() if k not in NOT_THE_RUN}
     return out
 
 

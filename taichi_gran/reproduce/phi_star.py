@@ -190,10 +190,21 @@ class PhiStar(Figure):
                                     label=f"φ = {ph:g}" if seed == 1 else None)
             ax[0, 2].set(xlabel="cycle n", ylabel="A(n)", title=f"(e) A(n) at F0 = {focus:g} μ_s m_s g")
             ax[0, 2].legend(fontsize=6, ncol=2)
-            sel = (c["F0_over_mu_m_g"] == focus) & (c["tau_A_0.1_reached"] > 0)
-            ax[1, 2].semilogy(c["phi"][sel], c["tau_A_0.1"][sel], "ks", label="τ: A(τ) = 0.1")
-            ax[1, 2].set(xlabel="φ", ylabel="τ  [cycles]", title=f"(f) τ below φ* at F0 = {focus:g}")
-            ax[1, 2].legend(fontsize=7)
+            ps = float(s["phi_star"][s["F0_over_mu_m_g"] == focus][0])
+            for thr, mk in zip(TAU_THRESHOLDS, ("s", "^")):
+                sel = (c["F0_over_mu_m_g"] == focus) & (c[f"tau_A_{thr:g}_reached"] > 0) & (c["phi"] < ps)
+                ax[1, 2].semilogy(c["phi"][sel], c[f"tau_A_{thr:g}"][sel], "k" + mk, mfc="none" if thr < 0.1 else "k",
+                                  label=f"τ: A(τ) = {thr:g}")
+            fits = tau_fits(c, focus, ps)
+            if "power_law" in fits:
+                x = np.linspace(np.min(c["phi"][c["F0_over_mu_m_g"] == focus]), ps - 0.002, 100)
+                pl, ex = fits["power_law"], fits["exponential"]
+                ax[1, 2].semilogy(x, 10 ** pl["log10_a"] * (ps - x) ** (-pl["nu"]), "b-", lw=0.8,
+                                  label=f"(φ* − φ)^−{pl['nu']:.2f}, rms {pl['rms_log10_residual']:.2f} dec")
+                ax[1, 2].semilogy(x, 10 ** ex["log10_b"] * np.exp(x / ex["phi0"]), "r--", lw=0.8,
+                                  label=f"exp(φ/{ex['phi0']:.3f}), rms {ex['rms_log10_residual']:.2f} dec")
+            ax[1, 2].set(xlabel="φ", ylabel="τ  [cycles]", title=f"(f) τ below φ* = {ps:g} at F0 = {focus:g}")
+            ax[1, 2].legend(fontsize=6)
         ax[1, 1].errorbar(s["F0_over_mu_m_g"][ok], s["phi_star"][ok], yerr=s["half_width"][ok], fmt="ko-", capsize=3)
         ax[1, 1].axhline(PHI_STAR_TARGET, color="r", ls="--", lw=0.8, label="paper: φ* ≈ 0.80")
         ax[1, 1].set(xlabel="F0 / μ_s m_s g", ylabel="φ*", title="(d) transition φ*(F0)")

@@ -70,12 +70,26 @@ def run_row(path: Path) -> dict | None:
            "dt": sc["integration"]["dt"], "cycles": n, "target": sc["output"]["cycles"], "status": run.status,
            "class": OVERLAP_LIMIT if run.status.startswith("failed") and "overlap" in run.status else classify(dm, a_end),
            "A_end": a_end, "A_100": float(act[100]) if act.size > 100 else float("nan")}
+    row["plateau_A"], row["plateau_end"] = plateau(act)
     row.update({k: v for k, v in dm.summary().items() if k not in ("mean_label", "slab_baseline", "q1")})
     row["ell_over_L"] = dm.domain_size / float(min(run.box))
     # d ln ℓ / d ln n over the second half of the run: > 0 while the domains still coarsen
     row["ell_growth"] = math.log(dm.domain_size / half.domain_size) / math.log(2) if n >= 2 else float("nan")
     row["ell_trend"] = ";".join(f"{k}:{v:.3g}" for k, v in zip(trend, ell))
     return row
+
+
+def plateau(act: np.ndarray) -> tuple[float, float]:
+    """Claim 4's quasi-plateau of A(n): its level, the median A over n = 100-300, and its end, the first cycle
+    n > 300 at which the running median of A over [n/1.25, n] falls below half that level (NaN: not within the
+    run; the level is NaN for runs shorter than 300 cycles)."""
+    if act.size <= 300:
+        return float("nan"), float("nan")
+    level = float(np.median(act[100:301]))
+    for n in np.unique(np.round(np.logspace(math.log10(301), math.log10(act.size - 1), 60)).astype(int)):
+        if np.median(act[int(n / 1.25):n + 1]) < 0.5 * level:
+            return level, float(n)
+    return level, float("nan")
 
 
 def point_key(row: dict) -> tuple:
