@@ -10,5 +10,5 @@ species:
   - {name: large, radius: 0.7, fraction: 0.5, driven: false, drag: 50.0}
 contact: {kn: 1000.0, gamma_n: 0.5, gamma_t: 0.0, mu: 1.0}
 drive: {F0: 200.0}
-integration: {dt: 0.004, allow_unstable_dt: true}
+integration: {dt: 0.004}
 output: {cycles: 1500}
