@@ -23,7 +23,7 @@ from ..skin import drive_excursion
 from .collectors import _scene_of
 from .figures import Figure
 
-CLASS_MARKERS = {"absorbing": "x", "mixed": ".", "isotropic domains": "o", "bands": "s", "lanes": "D",
+CLASS_MARKERS = {"absorbing": "x", "mixed": "P", "isotropic domains": "o", "bands": "s", "lanes": "D",
                  "overlap limit": "v"}
 OVERLAP_LIMIT = "overlap limit"  # a run stopped by integration.max_overlap: the contacts too soft for the drive
 END_FRACTION = 0.1  # A_end: the mean activity over the last 10 % of the cycles run (at least 10)
@@ -64,7 +64,7 @@ def run_row(path: Path) -> dict | None:
     ell = [DemixingOrder().compute(frames[k], run.box, driven).domain_size for k in trend]
     half = DemixingOrder().compute(frames[n // 2], run.box, driven)
     omega = sc["drive"]["omega"]
-    row = {"series": Path(path).parent.name, "drag": drag_reading(sc), "F0": sc["drive"]["F0"], "omega": omega,
+    row = {"series": Path(path).parent.name, "file": Path(path).name, "drag": drag_reading(sc), "F0": sc["drive"]["F0"], "omega": omega,
            "f": omega / (2 * math.pi), "phi": sc["system"]["phi"], "excursion": drive_excursion(sc) / 2,
            "seed": sc["system"]["seed"], "N": int(frames.shape[1]), "Lx": float(run.box[0]), "Ly": float(run.box[1]),
            "dt": sc["integration"]["dt"], "cycles": n, "target": sc["output"]["cycles"], "status": run.status,
@@ -155,7 +155,7 @@ class StripeMap(Figure):
                     continue
                 x = p["phi"][s] if a is not ax[0, 2] else p["f"][s]
                 sc = a.scatter(x, p["excursion"][s], c=p["Q2_mean"][s], cmap=cmap, vmin=-1, vmax=1, marker=mk, s=40,
-                               edgecolors="k" if mk not in ("x", ".") else None, linewidths=0.5, label=cls)
+                               edgecolors="k" if mk != "x" else None, linewidths=0.5, label=cls)
             a.set(xlabel="φ" if a is not ax[0, 2] else "f = ω/2π", ylabel="excursion A = F0/(ω√(γ²+m²ω²))  [d]",
                   title=title, yscale="log")
             if a is ax[0, 2]:
@@ -182,9 +182,7 @@ class StripeMap(Figure):
         picks.setdefault("largest |a1|", best)
         fig, ax = _axes(1, len(picks), size=(3.2, 3.5))
         for a, (label, r) in zip(ax[0], picks.items()):
-            path = next(p for p in self._runs() if Path(p).parent.name == r["series"]
-                        and _scene_of(p)["drive"]["F0"] == r["F0"] and _scene_of(p)["system"]["phi"] == r["phi"]
-                        and _scene_of(p)["system"]["seed"] == r["seed"] and _scene_of(p)["drive"]["omega"] == r["omega"])
+            path = next(p for p in self._runs() if Path(p).parent.name == r["series"] and Path(p).name == r["file"])
             run = read_run(path)
             img = render_frame(run.frames[-1], run.radius, run.species, run.box, size=360)
             a.imshow(img, origin="upper")
