@@ -593,3 +593,44 @@ def test_property_malformed_or_duplicated_yaml_is_a_scene_error(tmp_path_factory
     path.write_text(f"{sec}:\n  {name}: {junk}\n")  # every junk value is malformed YAML
     with pytest.raises(SceneError, match="not valid YAML"):
         Scene.from_yaml(path)
+
+
+# ------------------------------------------------------------------ a file-size limit (ulimit -f, FAT32)
+_UNDER_LIMIT = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # (Python ignores it already; a shell's ulimit -f may not)
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+from taichi_gran.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _under_limit(limit, *argv):
+    return subprocess.run([sys.executable, "-c", _UNDER_LIMIT, str(limit), *map(str, argv)], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_a_file_size_limit_keeps_every_frame_and_a_resume_under_it_leaves_the_file_alone(tmp_path):
+    """RLIMIT_FSIZE (ulimit -f) is met like a full disk: the run stops at the frame that would pass it
+    (exit 4, the limit named), the file is no truncated HDF5 file but says failed and every recorded
+    frame reads back; a resume under a smaller limit is refused without touching a byte, one under a
+    larger one goes on and stops the same way."""
+    scene = tmp_path / "big.yaml"
+    scene.write_text(yaml.safe_dump(dict(FAST, name="big", output={"cycles": 200, "checkpoint_every": 10})))
+    p = _under_limit(600_000, "run", scene, "--out", tmp_path, "--quiet")
+    assert p.returncode == 4, p.stderr
+    assert "RLIMIT_FSIZE" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    run = tmp_path / "big.h5"
+    assert status(run).startswith("failed: ") and run.stat().st_size <= 600_000
+    n = read_run(run).frames.shape[0]
+    assert n >= 2 and read_frame(run, -1)["step"] == 100 * (n - 1)
+    before, first = run.read_bytes(), frames(run)
+    p = _under_limit(len(before) + 1000, "resume", run, "--quiet")
+    assert p.returncode == 4 and "RLIMIT_FSIZE" in p.stderr, p.stderr
+    assert run.read_bytes() == before
+    p = _under_limit(900_000, "resume", run, "--quiet")
+    assert p.returncode == 4, p.stderr
+    m = read_run(run).frames.shape[0]
+    assert m > n and read_frame(run, -1)["step"] == 100 * (m - 1) and status(run).startswith("failed: ")
+    assert all(np.array_equal(frames(run)[k][:n], first[k]) for k in first)

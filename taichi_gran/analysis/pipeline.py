@@ -15,6 +15,7 @@ from .. import __version__
 from ..errors import AnalysisError, RunFileError, RunWriteError
 from ..packing import packing_fraction
 from ..runfile import RunFile, decoded, free_bytes, open_run
+from ..runfile.writer import LIMIT_MARGIN, file_size_limit
 from ._frames import DEFAULT_CHUNK_BYTES, DEFAULT_LOAD_BYTES, Frames, component_axes
 from .activity import Activity
 from .msd import StroboscopicMSD, resolve_window
@@ -256,6 +257,10 @@ def write_analysis(path: str | os.PathLike, results: dict) -> None:
     if free < need:  # a write that fails half-way could damage the run file's metadata
         raise RunWriteError(f"{path}: not enough free space to store the /analysis group (it needs about "
                             f"{need / 2**20:.3g} MiB, {free / 2**20:.3g} MiB free); the file was not changed")
+    limit = file_size_limit(os.path.dirname(os.path.abspath(path)))
+    if limit is not None and os.path.getsize(path) + need + LIMIT_MARGIN > limit[0]:
+        raise RunWriteError(f"{path}: cannot store the /analysis group: the file would grow past {limit[1]}, "
+                            f"{limit[0] / 2**20:.3g} MiB; the file was not changed")
     try:
         # no raw-data chunk cache: a failed write fails here, not later in a destructor
         f = h5py.File(path, "a", rdcc_nbytes=0)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import getpass
 import math
 import os
+import resource
 import shutil
 from pathlib import Path
 
@@ -54,6 +55,46 @@ FRAME_OVERHEAD = 4096
 def free_bytes(directory) -> int:
     """Free bytes on the file system holding ``directory`` (what a non-root writer may use)."""
     return shutil.disk_usage(directory).free
+
+
+#: the largest file of the file systems that limit it (FAT32: 4 GiB - 1 byte), by type in /proc/mounts
+FS_MAX_FILE = {"vfat": 2**32 - 1, "msdos": 2**32 - 1, "fat": 2**32 - 1, "umsdos": 2**32 - 1}
+#: bytes a run file keeps below a file-size limit: what HDF5 writes when the file is closed (its
+#: bookkeeping, the status). A limit, unlike a full disk, cannot be undone by giving a reserve
+#: file back, so the writer never goes closer to it than this.
+LIMIT_MARGIN = 256 * 1024
+
+
+def _fs_type(path) -> str | None:
+    """The type of the file system holding ``path`` (the longest mount point above it), or None."""
+    try:
+        target = os.path.realpath(path)
+        best, kind = "", None
+        with open("/proc/self/mounts") as f:
+            for line in f:
+                parts = line.split()
+                if len(parts) < 3:
+                    continue
+                point = parts[1].replace("\\040", " ")
+                if (target == point or target.startswith(point.rstrip("/") + "/")) and len(point) >= len(best):
+                    best, kind = point, parts[2]
+        return kind
+    except OSError:
+        return None
+
+
+def file_size_limit(directory) -> tuple[int, str] | None:
+    """The largest size a file written in ``directory`` may reach, and why: this process's
+    RLIMIT_FSIZE (``ulimit -f``; a write past it fails with EFBIG, or kills a process that does not
+    ignore SIGXFSZ) or the file system's own limit (FAT32's 4 GiB); None if there is none."""
+    limits = []
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY:
+        limits.append((int(soft), "the file-size limit of this process (ulimit -f, RLIMIT_FSIZE)"))
+    kind = _fs_type(directory)
+    if kind in FS_MAX_FILE:
+        limits.append((FS_MAX_FILE[kind], f"the largest file a {kind} file system holds"))
+    return min(limits) if limits else None
 
 
 def _quietly(action) -> None:
@@ -345,16 +386,40 @@ class RunWriter:
 
     # ------------------------------------------------------------------ checked writing
     def _check_room(self, what: str, nbytes: int) -> None:
-        """Refuse a write that would not fit in the free space of the run's file system."""
+        """Refuse a write that would not fit in the free space of the run's file system, or that would
+        take the file past a file-size limit (where HDF5 could not even close it: a file cut short)."""
+        directory = self.path.parent if self.path.parent.exists() else Path.cwd()
         try:
-            free = free_bytes(self.path.parent if self.path.parent.exists() else Path.cwd())
+            free = free_bytes(directory)
         except OSError:
-            return  # no way to ask (an odd file system): the write itself is still checked
-        if free < nbytes:
+            free = None  # no way to ask (an odd file system): the write itself is still checked
+        if free is not None and free < nbytes:
             if self.failed is None:
                 self.failed = (f"{self.path}: cannot write {what}: not enough free space (it needs about "
                                f"{_mib(nbytes)}, the file system has {_mib(free)} free)")
             raise RunWriteError(self.failed)
+        limit = file_size_limit(directory)
+        if limit is not None:
+            size = self._file_size()
+            if size + nbytes + LIMIT_MARGIN > limit[0]:
+                if self.failed is None:
+                    self.failed = (f"{self.path}: cannot write {what}: the file would grow past {limit[1]}, "
+                                   f"{_mib(limit[0])} (it is {_mib(size)} and needs about {_mib(nbytes)} more, "
+                                   f"with {_mib(LIMIT_MARGIN)} kept for closing it)")
+                raise RunWriteError(self.failed)
+
+    def _file_size(self) -> int:
+        """The bytes the run file takes now (0 before it exists): HDF5's own end of file while open."""
+        if self.h5 is not None:
+            try:
+                return int(self.h5.id.get_filesize())
+            except Exception:
+                pass
+        target = getattr(self, "_file", None) or self.path
+        try:
+            return os.stat(target).st_size
+        except OSError:
+            return 0
 
     def _fail(self, what: str, exc: BaseException) -> RunWriteError:
         """Record the first failed write (later ones only repeat it) and return the error to raise."""
