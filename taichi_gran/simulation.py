@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import yaml
 
 from ._taichi import ensure_init
 from .engine import Engine, make_engine, structure_of
@@ -22,6 +21,7 @@ from .engine.status import Err
 from .initial import check_box, initial_state
 from .run_control import CheckpointSchedule, RunInterrupted, StopSignals
 from .runfile import RunWriter, open_run, recorded_frames
+from .runfile.reader import checked_read, stored_scene
 from .runfile.lock import RunLockedError, holder
 from .runfile.checkpoint import read_checkpoint
 from .scene import Scene, SceneError
@@ -310,10 +310,10 @@ class Simulation:
                                  f"process first")
         with open_run(path) as h:
             n = recorded_frames(h, path)  # refuses a file whose frames are not those its writer recorded
-            scene = Scene(yaml.safe_load(h["parameters/taichi_gran"].attrs["scene_yaml"]), source=str(path))
+            scene = Scene(stored_scene(h, path), source=str(path))  # checked against its SHA-256
             state = read_checkpoint(h, path, scene)
             target = h.attrs.get("target_step")
-            last = int(h["particles/all/position/step"][n - 1]) if n else None
+            last = int(checked_read(h, "particles/all/position/step", n - 1, path)) if n else None
         if engine:
             scene = scene.replace(engine=engine)
         sim = cls(scene, state=state)

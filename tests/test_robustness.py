@@ -344,6 +344,41 @@ def test_damaged_frames_and_checkpoints_are_named(tmp_path):
         Simulation.from_checkpoint(run)
 
 
+def test_damaged_scene_box_radii_and_species_are_named_never_used(tmp_path, capsys):
+    """The stored scene and the constant datasets carry checksums like the frames: damage is an error
+    naming what is damaged (exit 2), never a run or an analysis of wrong input; a damaged input met by
+    resume is damage, not a failed write, and the file's status stays as it was."""
+    run = tmp_path / "r.h5"
+    Simulation(Scene.from_dict(FAST)).run(cycles=2, out=run)
+    good = run.read_bytes()
+    for ds in ("particles/all/box/edges", "particles/all/radius", "particles/all/species"):
+        run.write_bytes(good)
+        _flip_byte(run, ds)
+        with pytest.raises(RunFileError, match=f"{ds}: checksum mismatch"):
+            read_run(run)
+        assert main(["analyze", str(run)]) == 2
+        assert f"{ds}: checksum mismatch" in capsys.readouterr().err
+    # one digit of the stored scene changed: still a valid scene, but not the one the run was made from
+    assert good.count(b"seed: 5") == 1
+    run.write_bytes(good.replace(b"seed: 5", b"seed: 6"))
+    for argv in (["resume", str(run), "--cycles", "1", "--quiet"], ["analyze", str(run)], ["info", str(run)]):
+        assert main(argv) == 2, argv
+        out = capsys.readouterr()
+        assert "attribute 'scene_yaml': checksum mismatch" in out.err + out.out, out
+    assert status(run) == "complete"
+    with h5py.File(run, "r+") as h:  # missing metadata: a named error, not an 'unexpected error: KeyError'
+        del h["parameters/taichi_gran"].attrs["scene_yaml"]
+    assert main(["resume", str(run), "--quiet"]) == 2
+    assert "lacks attribute 'scene_yaml'" in capsys.readouterr().err
+    # a damaged tracer step met while resume cuts the frames after the checkpoint
+    run.write_bytes(good)
+    _flip_byte(run, "particles/tracers/position/step")
+    assert main(["resume", str(run), "--cycles", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "/particles/tracers/position/step: checksum mismatch" in err and "cannot write" not in err, err
+    assert status(run) == "complete" and frames(run)["position"].shape[0] == 3
+
+
 def test_frames_that_are_not_the_recorded_ones_are_refused(tmp_path):
     run = tmp_path / "r.h5"
     Simulation(Scene.from_dict(FAST)).run(cycles=2, out=run)

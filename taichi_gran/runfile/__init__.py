@@ -14,8 +14,8 @@ from .checkpoint import checkpoint_groups, read_checkpoint
 from .lock import RunLockedError, WriterLock, holder, lock_path
 from .layout import (FIELD_SHAPES, FRAME_FIELDS, LEGACY_TRACERS, REQUIRED, SCHEMA, TRACERS, UNITS,
                      TracerDatasets, frame_datasets, frame_fields, tracer_datasets)
-from .reader import (CheckedDataset, Frame, RunFile, checked_read, decoded, missing_field, open_run, read_frame,
-                     read_tracers, recorded_frames)
+from .reader import (CheckedDataset, Frame, RunFile, checked_read, decoded, missing_field, open_run, parameters,
+                     read_frame, read_tracers, recorded_frames, stored_scene)
 from .writer import (CHECKSUM, COMPRESSED, FRAME_OVERHEAD, RESERVE_BYTES, TRACER_CHUNK_BYTES, RunWriter,
                      author_name, frame_bytes, free_bytes, run_file_path, state_bytes)
 
@@ -31,7 +31,7 @@ __all__ = [
     "COMPRESSED", "TRACER_CHUNK_BYTES", "RESERVE_BYTES", "FRAME_OVERHEAD",
     # reading
     "RunFile", "Frame", "CheckedDataset", "open_run", "recorded_frames", "checked_read", "missing_field",
-    "read_tracers", "read_frame", "decoded",
+    "read_tracers", "read_frame", "decoded", "parameters", "stored_scene",
     # checkpoints
     "checkpoint_groups", "read_checkpoint",
 ]

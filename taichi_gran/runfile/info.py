@@ -16,7 +16,7 @@ import yaml
 from ..errors import RunFileError
 from .checkpoint import checkpoint_groups
 from .lock import holder
-from .reader import decoded, is_lock_refusal, open_error, recorded_frames
+from .reader import checked_read, decoded, is_lock_refusal, open_error, parameters, recorded_frames, stored_scene
 
 __all__ = ["run_info", "info_line"]
 
@@ -75,14 +75,14 @@ def run_info(path) -> dict:
 
 def _read(h: h5py.File, path: str, info: dict) -> None:
     info["status"] = str(decoded(h.attrs.get("status", "")))
-    par = h["parameters/taichi_gran"].attrs
-    scene = yaml.safe_load(decoded(par["scene_yaml"])) if "scene_yaml" in par else {}
+    par = parameters(h, path)  # checked against their SHA-256: damage is named, never shown as facts
+    scene = stored_scene(h, path) if "scene_yaml" in par else {}
     info["scene"] = scene.get("name")
     info["parameters"] = {label: scene.get(sec, {}).get(key) for label, sec, key in SCENE_KEYS}
     spc = int(round(float(par["period"]) / float(par["dt"])))
     n = recorded_frames(h, path)
     info["frames"] = n
-    last = int(h["particles/all/position/step"][n - 1]) if n else 0
+    last = int(checked_read(h, "particles/all/position/step", n - 1, path)) if n else 0
     info["cycles_done"] = last / spc
     if "target_step" in h.attrs:
         target, info["target_from"] = int(h.attrs["target_step"]), "file"

@@ -6,6 +6,8 @@ either.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
 
 import h5py
@@ -27,6 +29,25 @@ UNITS = {"position": "d", "velocity": "d T-1", "angular_velocity": "T-1", "time"
 #: H5MD particles group of the tracer samples (this writer) and the group of the previous writer
 TRACERS = "particles/tracers"
 LEGACY_TRACERS = "observables/tracers"
+
+
+#: the attributes of ``/parameters/taichi_gran`` that readers trust (a resume, the analysis): each one's
+#: SHA-256 is stored with them, in the attribute ``sha256`` (a JSON object, name -> hex digest)
+CHECKED_PARAMETERS = ("scene_yaml", "species_names", "driven", "dt", "period", "steps_per_frame")
+#: the constant per-particle datasets, stored with a Fletcher-32 checksum like the frames
+CONSTANT_DATASETS = ("particles/all/box/edges", "particles/all/radius", "particles/all/species")
+
+
+def parameter_digest(value) -> str:
+    """The SHA-256 of an attribute value as plain Python (bytes as str, arrays as lists, numbers as
+    JSON numbers: a float's repr is exact), the same before writing and after reading back."""
+    if isinstance(value, bytes):
+        value = value.decode("utf-8")
+    elif isinstance(value, np.ndarray):
+        value = [v.decode("utf-8") if isinstance(v, bytes) else v for v in value.tolist()]
+    elif isinstance(value, np.generic):
+        value = value.item()
+    return hashlib.sha256(json.dumps(value, sort_keys=True).encode("utf-8")).hexdigest()
 
 
 def frame_fields(h: h5py.File) -> tuple[str, ...]:

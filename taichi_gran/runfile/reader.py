@@ -14,6 +14,7 @@ frame as a dict.
 from __future__ import annotations
 
 import functools
+import json
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -23,7 +24,7 @@ import numpy as np
 import yaml
 
 from ..errors import RunFileError, failure_cause
-from .layout import FIELD_SHAPES, REQUIRED, frame_datasets, frame_fields, tracer_datasets
+from .layout import FIELD_SHAPES, REQUIRED, frame_datasets, frame_fields, parameter_digest, tracer_datasets
 
 #: "no default": :meth:`RunFile.parameter` then requires the attribute
 _MISSING = object()
@@ -158,6 +159,62 @@ def recorded_frames(h: h5py.File, path=None) -> int:
             raise RunFileError(f"{path}: damaged: frame {recorded - 1} has step {last}, the writer recorded "
                                f"step {int(h.attrs['last_frame_step'])}")
     return recorded
+
+
+PARAMETERS = "/parameters/taichi_gran"
+
+
+def parameters(h: h5py.File, path=None) -> dict:
+    """The attributes of ``/parameters/taichi_gran`` as plain values, each one its writer stored a
+    SHA-256 of (attribute ``sha256``: the scene, species, Δt, period, frame interval) checked
+    against it; files written before the checksums are read as they are.
+
+    Raises:
+        RunFileError: an attribute cannot be read, or does not match its checksum (named).
+    """
+    path = path or h.filename
+    try:
+        attrs = h[PARAMETERS].attrs
+        raw = {k: attrs[k] for k in attrs.keys()}
+    except (KeyError, OSError, ValueError, TypeError, RuntimeError) as e:
+        raise RunFileError(f"{path}: damaged: cannot read the attributes of {PARAMETERS}: "
+                           f"{failure_cause(e)}") from None
+    if "sha256" in raw:
+        try:
+            digests = json.loads(decoded(raw.pop("sha256")))
+            assert isinstance(digests, dict)
+        except (ValueError, TypeError, AssertionError):
+            raise RunFileError(f"{path}: damaged: {PARAMETERS} attribute 'sha256' (the checksums of the stored "
+                               f"scene and parameters) cannot be read") from None
+        for key, want in digests.items():
+            if key not in raw:
+                raise RunFileError(f"{path}: damaged: {PARAMETERS} lacks attribute {key!r}, which its checksums "
+                                   f"list")
+            if parameter_digest(raw[key]) != want:
+                raise RunFileError(f"{path}: damaged: {PARAMETERS} attribute {key!r}: checksum mismatch (the "
+                                   f"stored {'scene' if key == 'scene_yaml' else 'parameter'} is not what its "
+                                   f"writer wrote); restore the file from a good copy")
+    return {k: decoded(v) for k, v in raw.items()}
+
+
+def stored_scene(h: h5py.File, path=None) -> dict:
+    """The scene a run file was made from (checked, see :func:`parameters`) as a mapping.
+
+    Raises:
+        RunFileError: the file stores no scene, or a damaged one.
+    """
+    path = path or h.filename
+    text = parameters(h, path).get("scene_yaml")
+    if text is None:
+        raise RunFileError(f"{path}: not a taichi_gran run file: {PARAMETERS} lacks attribute 'scene_yaml'")
+    try:
+        data = yaml.safe_load(str(text))
+    except yaml.YAMLError as e:
+        raise RunFileError(f"{path}: damaged: {PARAMETERS} attribute 'scene_yaml' is not YAML "
+                           f"({str(e).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise RunFileError(f"{path}: damaged: {PARAMETERS} attribute 'scene_yaml' holds no scene")
+    return data
 
 
 def missing_field(path, h: h5py.File, field: str, needed_for: str) -> str:
@@ -365,13 +422,18 @@ class RunFile:
         Raises:
             RunFileError: the file lacks it and no ``default`` was given.
         """
-        attrs = self.h5["parameters/taichi_gran"].attrs
+        attrs = self._parameters
         if key in attrs:
-            return decoded(attrs[key])
+            return attrs[key]
         if default is _MISSING:
             raise RunFileError(f"{self.path}: not a taichi_gran run file: /parameters/taichi_gran lacks attribute "
                                f"{key!r}")
         return default
+
+    @functools.cached_property
+    def _parameters(self) -> dict:
+        """The checked attributes of ``/parameters/taichi_gran`` (:func:`parameters`)."""
+        return parameters(self.h5, self.path)
 
     @functools.cached_property
     def dt(self) -> float:
@@ -409,9 +471,9 @@ class RunFile:
         """The stored scene as a mapping.
 
         Raises:
-            RunFileError: the file stores no scene.
+            RunFileError: the file stores no scene, or a damaged one.
         """
-        return yaml.safe_load(self.parameter("scene_yaml"))
+        return stored_scene(self.h5, self.path)
 
     @property
     def status(self) -> str:

@@ -23,6 +23,7 @@ previous writer keeps its tracers in ``/observables/tracers``.
 from __future__ import annotations
 
 import getpass
+import json
 import math
 import os
 import resource
@@ -35,7 +36,8 @@ import numpy as np
 from .. import __version__
 from ..errors import RunFileError, RunWriteError, failure_cause
 from .lock import WriterLock
-from .layout import FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields, tracer_datasets
+from .layout import (CHECKED_PARAMETERS, FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields,
+                     parameter_digest, tracer_datasets)
 
 #: the HDF5 filter arguments that add a checksum to every chunk (damage is detected on read)
 CHECKSUM = {"fletcher32": True}
@@ -285,8 +287,15 @@ class RunWriter:
         self._reserve = self._make_reserve()
         self.fields = frame_fields(self.h5)
         self._frame_bytes = frame_bytes(state.n, self._n_tracers, self.steps_per_frame, self.fields)
+        try:  # read, before anything is changed, what the truncation needs: damage there is the input's,
+            keep = self._kept_after(state.step)  # not a failed write, and leaves the file's status alone
+        except RunFileError:
+            _quietly(self.h5.close)
+            self.h5 = None
+            self._release_reserve()
+            raise
         try:
-            self._truncate_after(state.step)
+            self._truncate_after(keep)
             if "analysis" in self.h5:  # it describes the frames before the resume
                 del self.h5["analysis"]
             self.h5.attrs["status"] = "running"
@@ -329,7 +338,8 @@ class RunWriter:
         box = part.create_group("box")
         box.attrs["dimension"] = 2
         box.attrs["boundary"] = np.array([b"periodic", b"periodic"])
-        box.create_dataset("edges", data=np.array(state.box, dtype=np.float64)).attrs["unit"] = UNITS["length"]
+        box.create_dataset("edges", data=np.array(state.box, dtype=np.float64),
+                           **CHECKSUM).attrs["unit"] = UNITS["length"]
         n = state.n
         for name in self.fields:
             shape = (n,) + FIELD_SHAPES[name]
@@ -342,8 +352,8 @@ class RunWriter:
             # frames are not compressed: float64 coordinates of a disordered packing shrink by 11-12 % only,
             # for +1.2 % of the run time (docs/file-layout.md); the tracer samples below shrink by 36 %
         part["position"].attrs["unwrapped"] = 1
-        part.create_dataset("species", data=state.species_by_id())
-        part.create_dataset("radius", data=state.radii()).attrs["unit"] = UNITS["length"]
+        part.create_dataset("species", data=state.species_by_id(), **CHECKSUM)  # (checked like the frames)
+        part.create_dataset("radius", data=state.radii(), **CHECKSUM).attrs["unit"] = UNITS["length"]
         p = h.create_group("parameters/taichi_gran")
         p.attrs["scene_yaml"] = scene.to_yaml()
         p.attrs["package_version"] = __version__
@@ -353,6 +363,8 @@ class RunWriter:
         p.attrs["dt"] = scene["integration"]["dt"]
         p.attrs["period"] = 2 * math.pi / scene["drive"]["omega"]
         p.attrs["steps_per_frame"] = self.steps_per_frame
+        # what a resume and the analysis trust, with its checksum: damage is named, never run with
+        p.attrs["sha256"] = json.dumps({k: parameter_digest(p.attrs[k]) for k in CHECKED_PARAMETERS})
         h.attrs["frames_written"] = 0  # its presence marks a file whose frames readers can verify
         h.attrs["last_frame_step"] = -1
         if self.target_step is not None:  # where the run ends: resume continues to it, complete means reached
@@ -478,12 +490,24 @@ class RunWriter:
             if name != "id" and isinstance(ds, h5py.Dataset) and ds.shape[0] > keep:
                 ds.resize(keep, axis=0)
 
-    def _truncate_after(self, step: int) -> None:
-        """Drop frames and tracer samples written after ``step`` (a resume from an older checkpoint)."""
-        h = self.h5
+    def _kept_after(self, step: int) -> list:
+        """For each frame and sample group: (group, entries up to ``step``, their steps), read checked.
+
+        Raises:
+            RunFileError: a step dataset is damaged (named).
+        """
+        from .reader import CheckedDataset
+
+        plan = []
         for g, kind in self._sample_groups():
-            steps = g["step"][...]
-            keep = int(np.searchsorted(steps, step, side="right"))
+            steps = np.asarray(CheckedDataset(g["step"], self.path)[...])
+            plan.append((g, int(np.searchsorted(steps, step, side="right")), steps))
+        return plan
+
+    def _truncate_after(self, plan: list) -> None:
+        """Drop the frames and tracer samples after the checkpoint (``plan`` from :meth:`_kept_after`)."""
+        h = self.h5
+        for g, keep, steps in plan:
             self._cut(g, keep)
             if g.name == "/particles/all/position" and "frames_written" in h.attrs:
                 h.attrs["frames_written"] = keep
