@@ -128,15 +128,24 @@ def _writable_run(path: str, what: str) -> None:
 def _analyze(args) -> int:
     from .analysis import analyze_file
 
+    from .runfile import holder
+
+    # a run being written is analysed as far as its recorded frames go, but not stored into: its
+    # writer owns the file (the results are printed only)
+    live = {path: holder(path) for path in args.runs}
     for path in args.runs:  # all of them first: a refusal comes before any long computation
-        _writable_run(path, "analyze stores its results in the file's /analysis group")
+        if live[path] is None:
+            _writable_run(path, "analyze stores its results in the file's /analysis group")
     opts = {}
     if args.transient is not None:
         opts["transient"] = args.transient
     if args.k_max is not None:
         opts["k_max"] = args.k_max
     for path in args.runs:
-        summary = analyze_file(path, **opts)
+        summary = analyze_file(path, write=live[path] is None, **opts)
+        if live[path] is not None:
+            log.info("%s: being written by %s: analysed its recorded frames; the results are not stored in "
+                     "it (analyze it again when the run has finished)", path, live[path])
         print(f"{path}:")
         for k, v in summary.items():
             print(f"  {k}: {v}")

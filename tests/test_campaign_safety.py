@@ -378,8 +378,53 @@ def test_info_of_a_complete_and_an_interrupted_run(tmp_path, capsys):
     assert infos[2]["error"].endswith("no such file")
 
 
+def _h5_open(path, tries=100):
+    """h5py.File(path, "r"), again where HDF5's lock met the writer mid-write (it locks without waiting)."""
+    for _ in range(tries - 1):
+        try:
+            return h5py.File(path, "r")
+        except BlockingIOError:
+            time.sleep(0.01)
+    return h5py.File(path, "r")
+
+
+def test_a_run_being_written_is_read_by_every_tool_with_hdf5_locking_on(tmp_path):
+    """The writer holds no HDF5 lock, only ours, and pauses its writes while a reader has the file open:
+    plain h5py, read_run, analyze (not stored), render, export and info read the recorded frames of a
+    running campaign's file, and what they read is what the file holds after the run."""
+    scene = _scene_file(tmp_path, SLOW, "slow.yaml")
+    env = {k: v for k, v in os.environ.items() if k != "HDF5_USE_FILE_LOCKING"}
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_gran", "run", scene, "--out", str(tmp_path), "--quiet"],
+                            stderr=subprocess.PIPE, text=True, env=env)
+    run = tmp_path / "slow.h5"
+    try:
+        assert _wait_for(lambda: _frames_written(run) >= 3, proc)
+        with _h5_open(run) as h:  # HDF5's default locking: it takes the read lock, shared
+            n = int(h.attrs["frames_written"])
+            seen = h["particles/all/position/value"][:n]
+            time.sleep(0.5)  # the writer waits meanwhile: the record does not move under a reader
+            assert int(h.attrs["frames_written"]) == n
+        from taichi_gran.analysis import read_run
+
+        assert read_run(run).frames.shape[0] >= n
+        p = cli("analyze", run, env=env)
+        assert p.returncode == 0 and "not stored" in p.stderr, p.stderr
+        p = cli("render", run, "--frames", "0,-1", "--out", tmp_path / "png", "--size", "64", env=env)
+        assert p.returncode == 0 and len(list((tmp_path / "png").glob("*.png"))) == 2, p.stderr
+        p = cli("export", run, "--format", "xyz", "--out", tmp_path / "x.xyz", env=env)
+        assert p.returncode == 0, p.stderr
+        p = cli("info", run, env=env)
+        assert p.returncode == 0 and p.stdout.startswith(f"{run}: running (being written by pid {proc.pid}"), p.stdout
+        assert _frames_written(run) > n  # the writer went on
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=120)
+    with h5py.File(run, "r") as h:
+        assert "analysis" not in h and np.array_equal(h["particles/all/position/value"][:n], seen)
+
+
 def test_info_of_a_run_being_written_with_hdf5_locking_on(tmp_path):
-    """HDF5's lock keeps readers out of a file a writer holds: info still reports it, naming the writer."""
+    """info reports a file being written, naming the writer; analyze does not store into it."""
     scene = _scene_file(tmp_path, SLOW, "slow.yaml")
     env = {k: v for k, v in os.environ.items() if k != "HDF5_USE_FILE_LOCKING"}
     proc = subprocess.Popen([sys.executable, "-m", "taichi_gran", "run", scene, "--out", str(tmp_path), "--quiet"],
@@ -387,14 +432,12 @@ def test_info_of_a_run_being_written_with_hdf5_locking_on(tmp_path):
     run = tmp_path / "slow.h5"
     try:
         assert _wait_for(lambda: _frames_written(run) >= 2, proc)
-        with pytest.raises(OSError, match="unable to lock file"):  # what a plain reader meets
-            h5py.File(run, "r", locking=True)
         p = cli("info", run, env=env)
         assert p.returncode == 0, p.stderr
         assert p.stdout.startswith(f"{run}: running (being written by pid {proc.pid} on host "), p.stdout
         assert "of 100000" in p.stdout and "Traceback" not in p.stderr
-        p = cli("analyze", run, env=env)  # refused before any work, naming the writer
-        assert p.returncode == 2 and f"being written by pid {proc.pid}" in p.stderr, p.stderr
+        p = cli("analyze", run, env=env)  # its recorded frames, not stored, naming the writer
+        assert p.returncode == 0 and f"being written by pid {proc.pid}" in p.stderr, p.stderr
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=120)

@@ -16,27 +16,13 @@ import yaml
 from ..errors import RunFileError
 from .checkpoint import checkpoint_groups
 from .lock import holder
-from .reader import checked_read, decoded, is_lock_refusal, open_error, parameters, recorded_frames, stored_scene
+from .reader import checked_read, decoded, open_h5, parameters, recorded_frames, stored_scene
 
 __all__ = ["run_info", "info_line"]
 
 #: the scene keys info shows: (label, section, key)
 SCENE_KEYS = (("n", "system", "n"), ("phi", "system", "phi"), ("F0", "drive", "F0"), ("omega", "drive", "omega"),
               ("dt", "integration", "dt"), ("mu", "contact", "mu"))
-
-
-def _open(path: str) -> h5py.File:
-    """Read-only; a file HDF5's lock keeps from readers (a writer has it open) is looked at without it."""
-    try:
-        return h5py.File(path, "r")
-    except OSError as e:
-        if not is_lock_refusal(e):
-            raise open_error(path, e) from None
-        first = e
-    try:
-        return h5py.File(path, "r", locking=False)
-    except OSError:
-        raise open_error(path, first) from None
 
 
 def run_info(path) -> dict:
@@ -63,7 +49,7 @@ def run_info(path) -> dict:
         info["error"] = f"{p}: {'no such file' if isinstance(e, FileNotFoundError) else e.strerror}"
         return info
     try:
-        with _open(p) as h:
+        with open_h5(p) as h:  # (under the read lock: never a file half-way through a write)
             _read(h, p, info)
     except (RunFileError, OSError, KeyError, ValueError, yaml.YAMLError) as e:
         if info["writer"] is not None:  # a file mid-write may not be readable now: say who writes it

@@ -12,11 +12,21 @@ file, so that a refused writer (and ``taichi-gran info``) can say who holds it.
 ``flock`` (not ``lockf``) because its locks belong to the open file, not to the process: a
 second writer in the same process is refused too, and reading the lock file never drops it.
 On NFS, Linux maps ``flock`` onto byte-range locks that the server sees from every client.
+
+Reading a run while it is written (``docs/run-files.md``, *Reading a run being written*): the
+writer opens its HDF5 file without HDF5's own lock (ours keeps other writers out) and brackets
+every change of the file, up to its flush, with an exclusive ``flock`` on the run file itself
+(:class:`WriteSections`); a reader takes that lock shared from opening the file to closing it
+(:func:`read_lock`). So a reader only ever opens a file whose last write is complete, its view
+does not change under it, and it uses only the frames the writer had recorded. HDF5's readers
+(h5py with its default locking) take the same lock, shared, so they are kept consistent too.
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
+import logging
 import os
 import socket
 import time
@@ -24,11 +34,20 @@ from pathlib import Path
 
 from ..errors import RunFileError
 
-__all__ = ["RunLockedError", "WriterLock", "lock_path", "holder"]
+__all__ = ["RunLockedError", "WriterLock", "WriteSections", "lock_path", "holder", "read_lock", "writes_in_sections"]
+
+log = logging.getLogger(__name__)
 
 #: how long a writer retries before it is refused: a reader that probes the lock
 #: (:func:`holder`) holds it for microseconds, and must not make a new run fail
 RETRY_SECONDS = 0.5
+#: how long a reader waits for a writer's section (a frame or a checkpoint: milliseconds)
+READ_WAIT_SECONDS = 60.0
+#: how long a writer waits for the readers that have the file open before it writes anyway (with
+#: a warning): a reader left open (a notebook) must not stop a campaign
+WRITE_WAIT_SECONDS = 60.0
+#: what a writer of this protocol adds to its lock file (readers then wait for its sections)
+SECTIONS_MARK = "sections=1"
 
 
 class RunLockedError(RunFileError):
@@ -128,7 +147,8 @@ class WriterLock:
         self._fd = fd
         started = time.strftime("%Y-%m-%dT%H:%M:%S")
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid={os.getpid()} host={socket.gethostname()} started={started}\n".encode(), 0)
+        os.pwrite(fd, f"pid={os.getpid()} host={socket.gethostname()} started={started} {SECTIONS_MARK}\n".encode(),
+                  0)
         return self
 
     def release(self) -> None:
@@ -150,3 +170,98 @@ class WriterLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def writes_in_sections(run_path) -> bool:
+    """Whether the process that writes ``run_path`` now follows the section protocol (a reader then
+    waits for its section to end; a writer of an older version holds HDF5's lock for its life)."""
+    try:
+        with open(lock_path(run_path), "rb") as f:
+            return SECTIONS_MARK in f.read(4096).decode("utf-8", "replace")
+    except OSError:
+        return False
+
+
+def _flock(fd: int, op: int, wait: float) -> bool:
+    """Take ``op`` (LOCK_SH or LOCK_EX) on ``fd``, retrying for up to ``wait`` seconds; False if
+    another process holds it all that time. Raises OSError where the file system has no flock."""
+    deadline = time.monotonic() + wait
+    delay = 0.001
+    while True:
+        try:
+            fcntl.flock(fd, op | fcntl.LOCK_NB)
+            return True
+        except OSError as e:
+            if e.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(delay)
+        delay = min(2 * delay, 0.05)
+
+
+def read_lock(run_path) -> int | None:
+    """A descriptor of ``run_path`` holding its read lock (shared), or None where it cannot be had.
+
+    Waits for a writer of this protocol to end its section (:data:`READ_WAIT_SECONDS` at most);
+    does not wait where another holds the file exclusively for longer (HDF5's lock of a writer of an
+    older version, ``analyze`` storing its results): the caller then opens the file as before.
+    The lock ends when the descriptor is closed.
+    """
+    try:
+        fd = os.open(run_path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        wait = READ_WAIT_SECONDS if holder(run_path) is not None and writes_in_sections(run_path) else 0.0
+        if _flock(fd, fcntl.LOCK_SH, wait):
+            return fd
+    except OSError:
+        pass  # no flock on this file system
+    os.close(fd)
+    return None
+
+
+class WriteSections:
+    """The writer's side of reading while writing: :meth:`section` holds the run file's lock
+    exclusively while the writer changes the file and flushes it (see the module docstring).
+
+    Args:
+        path: the file the writer writes (its inode is kept: an ``--overwrite`` run's file is
+            renamed over the old one while open).
+    """
+
+    def __init__(self, path):
+        self.path = path
+        try:
+            self._fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            self._fd = None  # (the writes themselves then say what is wrong)
+        self._warned = False
+
+    @contextlib.contextmanager
+    def section(self):
+        locked = False
+        if self._fd is not None:
+            try:
+                locked = _flock(self._fd, fcntl.LOCK_EX, WRITE_WAIT_SECONDS)
+            except OSError:
+                locked = True  # no flock here: nobody can take it either
+            else:
+                if not locked and not self._warned:
+                    self._warned = True
+                    log.warning("%s: a reader has kept the file open for %.0f s; writing on (a reader open "
+                                "that long may see the file change under it: open it again)", self.path,
+                                WRITE_WAIT_SECONDS)
+        try:
+            yield
+        finally:
+            if locked and self._fd is not None:
+                with contextlib.suppress(OSError):
+                    fcntl.flock(self._fd, fcntl.LOCK_UN)
+
+    def close(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None

@@ -103,6 +103,59 @@ def open_error(path, exc: OSError) -> RunFileError:
                         f"not an HDF5 file, or one whose writer was killed while it made it?")
 
 
+class LockedFile(h5py.File):
+    """An ``h5py.File`` open read-only that holds the run's read lock (:func:`~taichi_gran.runfile.lock.read_lock`)
+    until it is closed: a writer of this version does not change the file under it."""
+
+    _read_fd = None
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            fd, self._read_fd = self._read_fd, None
+            if fd is not None:
+                os.close(fd)  # drops the lock
+
+
+def open_h5(path, locking: bool | None = None) -> h5py.File:
+    """Open ``path`` read-only for reading while it may be written (``docs/run-files.md``).
+
+    Under the run's read lock (a writer of this version is between two writes, and waits for the
+    file to be closed) the file is opened without HDF5's lock, which that writer does not hold;
+    where the read lock cannot be had (another program, or an older writer, holds the file
+    exclusively), as before: with ``locking`` (None: HDF5's default), and where HDF5's lock refuses
+    it while a writer of ours has the file, without that lock (only its recorded frames are used).
+
+    Raises:
+        RunFileError: the file cannot be opened as HDF5 (truncated, held by a writer, not HDF5).
+    """
+    from .lock import holder, read_lock
+
+    p = os.fspath(path)
+    fd = read_lock(p)
+    try:
+        if fd is not None:
+            h = LockedFile(p, "r", locking=False)
+            h._read_fd, fd = fd, None
+            return h
+        try:
+            return h5py.File(p, "r") if locking is None else h5py.File(p, "r", locking=locking)
+        except OSError as e:
+            if not (is_lock_refusal(e) and holder(p) is not None):
+                raise open_error(p, e) from None
+            first = e
+        try:  # a writer of an older version holds HDF5's lock: look past it (recorded frames only)
+            return h5py.File(p, "r", locking=False)
+        except OSError:
+            raise open_error(p, first) from None
+    except OSError as e:
+        raise open_error(p, e) from None
+    finally:
+        if fd is not None:
+            os.close(fd)
+
+
 def open_run(path, locking: bool | None = None) -> h5py.File:
     """Open a run file read-only, refusing a file that is missing, not HDF5 or not a run.
 
@@ -118,10 +171,7 @@ def open_run(path, locking: bool | None = None) -> h5py.File:
     p = os.fspath(path)
     if not os.path.exists(p):
         raise RunFileError(f"{p}: no such file")
-    try:
-        h = h5py.File(p, "r") if locking is None else h5py.File(p, "r", locking=locking)
-    except OSError as e:
-        raise open_error(p, e) from None
+    h = open_h5(p, locking)
     missing = [k for k in REQUIRED if k not in h]
     if missing:
         h.close()

@@ -22,6 +22,7 @@ previous writer keeps its tracers in ``/observables/tracers``.
 """
 from __future__ import annotations
 
+import contextlib
 import getpass
 import json
 import math
@@ -35,7 +36,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import RunFileError, RunWriteError, failure_cause
-from .lock import WriterLock
+from .lock import WriterLock, WriteSections
 from .layout import (CHECKED_PARAMETERS, FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields,
                      parameter_digest, tracer_datasets)
 
@@ -218,6 +219,7 @@ class RunWriter:
         self._replaces = None  # --overwrite: the old file this one replaces at its first checkpoint
         self.kept_old = False  # --overwrite: the new run stopped early and the old file was kept
         self._reserve = None
+        self._sections = None  # readers of the file while it is written (runfile.lock.WriteSections)
         #: the per-particle fields each frame stores (output.fields; a resumed file's own)
         self.fields = tuple(f for f in FRAME_FIELDS if f in scene["output"].get("fields", FRAME_FIELDS))
         self._n_tracers = len(tracer_ids)
@@ -252,7 +254,9 @@ class RunWriter:
             self._file.unlink(missing_ok=True)  # left by a dead process of the same pid; we hold the lock
         self._check_room("the first frame and checkpoint", self._frame_bytes + self._checkpoint_bytes)
         try:
-            self.h5 = h5py.File(self._file, "x", rdcc_nbytes=0)  # "x": fails if it exists, never truncates
+            # "x": fails if it exists, never truncates; without HDF5's lock, which would keep every reader out
+            # (ours keeps other writers out; readers wait for our write sections instead: runfile.lock)
+            self.h5 = h5py.File(self._file, "x", rdcc_nbytes=0, locking=False)
         except FileExistsError:
             raise RunFileError(f"{self._file}: exists already (made by another process meanwhile); "
                                f"nothing was written") from None
@@ -262,9 +266,11 @@ class RunWriter:
                                    f"nothing was written") from None
             raise RunWriteError(f"{self._file}: cannot create: {failure_cause(e)}") from None
         self._reserve = self._make_reserve()
+        self._sections = WriteSections(self._file)
         try:
-            self._create_layout(scene, state, tracer_ids)
-            self.h5.flush()
+            with self._section():
+                self._create_layout(scene, state, tracer_ids)
+                self.h5.flush()
         except Exception as e:
             self._fail("the file's layout", e)
             self.close("failed: cannot write the file's layout")
@@ -281,10 +287,11 @@ class RunWriter:
                 else "the next frame and checkpoint")
         self._check_room(what, max(1, again) * self._frame_bytes + self._checkpoint_bytes)
         try:
-            self.h5 = h5py.File(self.path, "r+", rdcc_nbytes=0)
+            self.h5 = h5py.File(self.path, "r+", rdcc_nbytes=0, locking=False)  # (as in _create)
         except OSError as e:
             raise RunFileError(f"{self.path}: cannot open to append ({e})") from None
         self._reserve = self._make_reserve()
+        self._sections = WriteSections(self._file)
         self.fields = frame_fields(self.h5)
         self._frame_bytes = frame_bytes(state.n, self._n_tracers, self.steps_per_frame, self.fields)
         try:  # read, before anything is changed, what the truncation needs: damage there is the input's,
@@ -293,15 +300,17 @@ class RunWriter:
             _quietly(self.h5.close)
             self.h5 = None
             self._release_reserve()
+            self._sections.close()
             raise
         try:
-            self._truncate_after(keep)
-            if "analysis" in self.h5:  # it describes the frames before the resume
-                del self.h5["analysis"]
-            self.h5.attrs["status"] = "running"
-            if self.target_step is not None:
-                self.h5.attrs["target_step"] = self.target_step
-            self.h5.flush()
+            with self._section():
+                self._truncate_after(keep)
+                if "analysis" in self.h5:  # it describes the frames before the resume
+                    del self.h5["analysis"]
+                self.h5.attrs["status"] = "running"
+                if self.target_step is not None:
+                    self.h5.attrs["target_step"] = self.target_step
+                self.h5.flush()
         except Exception as e:
             self._fail("the resumed file's frames", e)
             self.close("failed: cannot truncate the frames after the checkpoint")
@@ -439,12 +448,17 @@ class RunWriter:
             self.failed = f"{self.path}: cannot write {what}: {failure_cause(exc)}"
         return RunWriteError(self.failed)
 
+    def _section(self):
+        """A change of the file, up to its flush, that readers must not see half-way (runfile.lock)."""
+        return self._sections.section() if self._sections is not None else contextlib.nullcontext()
+
     def _checked(self, what: str, write) -> None:
         """Run ``write()``; any failure stops this writer with one message naming the file and the cause."""
         if self.failed is not None:
             raise RunWriteError(self.failed)
         try:
-            write()
+            with self._section():
+                write()
         except Exception as e:
             raise self._fail(what, e) from None
 
@@ -659,18 +673,21 @@ class RunWriter:
             self._lock.release()
             return
         h = self.h5
-        if self.failed is not None:
-            status = f"failed: {self.failed}"
-            self._release_reserve()  # first: closing the file needs a little room
-            _quietly(self._rollback)
 
         def set_status():
             h.attrs["status"] = status
 
-        # a file that cannot take its status any more keeps the frames it recorded: nothing to raise
-        _quietly(set_status)
-        _quietly(h.close)
+        with self._section():
+            if self.failed is not None:
+                status = f"failed: {self.failed}"
+                self._release_reserve()  # first: closing the file needs a little room
+                _quietly(self._rollback)
+            # a file that cannot take its status any more keeps the frames it recorded: nothing to raise
+            _quietly(set_status)
+            _quietly(h.close)
         self.h5 = None
+        if self._sections is not None:
+            self._sections.close()
         self._release_reserve()
         if self._replaces is not None:
             self._finish_overwrite(status)
