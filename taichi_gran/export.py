@@ -132,7 +132,8 @@ def _write_gsd(run: RunFrames, frames: Sequence[int], out: Path) -> None:
     try:
         import gsd.hoomd
     except ImportError:
-        raise ExportError("--format gsd needs the 'gsd' package: pip install gsd") from None
+        raise ExportError("--format gsd needs the 'gsd' package, a dependency of taichi_gran: pip install gsd "
+                          "(or reinstall taichi_gran: pip install -e .)") from None
     lx, ly = run.box
     half = np.array([lx / 2, ly / 2])
     inertia = np.zeros((run.n, 3), dtype=np.float32)

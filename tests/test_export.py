@@ -273,3 +273,28 @@ def stored_box(path):
 def read_positions(path):
     with h5py.File(path) as h:
         return h["particles/all/position/value"][...]
+
+
+def test_gsd_is_installed_by_the_plain_install_and_mp4_names_its_install_command(monkeypatch):
+    """The README advertises export --format gsd after 'pip install -e .': gsd is a core dependency;
+    MP4 stays an extra, and its error says how to install it."""
+    import tomllib
+    from pathlib import Path
+
+    project = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]
+    assert any(d.replace(" ", "").startswith("gsd") for d in project["dependencies"])
+    assert not any(d.startswith("imageio-ffmpeg") for d in project["dependencies"])
+    import importlib
+
+    from taichi_gran import render
+
+    real = importlib.import_module
+
+    def no_ffmpeg(name, *a, **k):
+        if name == "imageio_ffmpeg":
+            raise ImportError(name)
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(importlib, "import_module", no_ffmpeg)
+    with pytest.raises(render.MissingDependencyError, match=r"pip install 'taichi_gran\[video\]'"):
+        render._require_ffmpeg()
