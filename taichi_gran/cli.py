@@ -222,8 +222,20 @@ def _export(args) -> int:
     return 0
 
 
+class _HelpWithDefaults(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` shows each option's default, except where there is none to show (None, a flag's
+    False) or the help text says it already."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="taichi-gran", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="taichi-gran", description=__doc__.splitlines()[0],
+                                formatter_class=_HelpWithDefaults)
     p.add_argument("--version", action=_VersionAction, help="show the package, Taichi and backend versions and exit")
     p.add_argument("--debug", action="store_true", help="show the Python traceback of an unexpected error")
     sub = p.add_subparsers(dest="command", required=True)
@@ -315,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .reproduce import add_parser as add_reproduce_parser
 
     add_reproduce_parser(sub)
+    for command in sub.choices.values():
+        command.formatter_class = _HelpWithDefaults
     return p
 
 

@@ -3,7 +3,9 @@
 On a terminal (stderr is a TTY) the run shows a tqdm bar with cycles done, cycles/s and the
 time left. Redirected to a file or a pipe, carriage-return updates would fill the log, so the
 run logs one line instead each time another :data:`LOG_EVERY` of the cycles is done (logger
-``taichi_gran.progress``, level INFO).
+``taichi_gran.progress``, level INFO). Where no logging handler is configured (a script, a
+Jupyter notebook: ``Simulation.run(progress=True)`` asked for progress, and Python would drop
+INFO records), those lines are printed to stderr instead.
 """
 from __future__ import annotations
 
@@ -46,6 +48,7 @@ class Progress:
         self._next_log = LOG_EVERY
         stream = sys.stderr if stream is None else stream
         self._bar = None
+        self._stream = stream
         if _is_terminal(stream):
             from tqdm import tqdm
 
@@ -70,8 +73,12 @@ class Progress:
         if fraction + 1e-12 >= self._next_log:
             rate = self._rate(now)
             left = (self.total - self.done) / rate if rate > 0 else math.inf
-            log.info("%s: %3.0f%%, %.0f/%.0f cycles, %.3g cycles/s, %s left", self.label, 100 * fraction,
-                     self.done, self.total, rate, _duration(left))
+            args = (self.label, 100 * fraction, self.done, self.total, rate, _duration(left))
+            text = "%s: %3.0f%%, %.0f/%.0f cycles, %.3g cycles/s, %s left"
+            if log.isEnabledFor(logging.INFO) and log.hasHandlers():
+                log.info(text, *args)
+            else:  # nobody configured logging: progress was asked for, so show it anyway
+                print("taichi-gran: " + text % args, file=self._stream, flush=True)
             self._next_log = (math.floor(fraction / LOG_EVERY + 1e-9) + 1) * LOG_EVERY
         if self._first is None:
             self._first = (now, self.done)

@@ -559,3 +559,57 @@ class Scene:
         """int: time steps per driving period T = 2π/ω."""
         return int(round(2 * math.pi / self.data["drive"]["omega"] / self.data["integration"]["dt"]))
 
+
+
+# --------------------------------------------------------------------------- reference of the keys
+#: the unit of each scene key that has one (reduced units, docs/physics.md: lengths in d, the small-disk
+#: diameter; times in T, the scene's time unit; masses in rho d^3): for the reference of docs/scene-keys.md
+KEY_UNITS = {
+    "system.box": "d", "species.radius": "d", "species.radius_sd": "d", "species.density": "rho",
+    "species.drag": "mass T-1", "contact.kn": "mass T-2", "contact.kt": "mass T-2", "contact.gamma_n": "T-1",
+    "contact.gamma_t": "T-1", "plate.kn": "mass T-2", "plate.kt": "mass T-2", "plate.gamma_n": "T-1",
+    "plate.gamma_t": "T-1", "plate.g": "d T-2", "drive.F0": "mass d T-2", "drive.omega": "rad T-1",
+    "drive.Fc": "mass d T-2", "integration.dt": "T", "integration.skin": "d",
+    "integration.max_overlap": "radius", "initial.overlap_tol": "d", "output.checkpoint_seconds": "s (wall clock)",
+}
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def scene_keys_markdown() -> str:
+    """The reference of every scene key (type, default, unit, allowed values), from the schema: the
+    text of ``docs/scene-keys.md`` (``python -m taichi_gran.scene --markdown`` prints it; a test
+    checks that the committed file is this)."""
+    lines = ["# Scene keys", "",
+             "Generated from the schema in `taichi_gran/scene.py` by `python -m taichi_gran.scene --markdown > "
+             "docs/scene-keys.md`; do not edit by hand (a test compares the two). Units are reduced (`docs/physics.md`): "
+             "lengths in d (the small-disk diameter), times in T, masses in rho d^3.", "",
+             "Top level: `name` (a string; default: the scene file's name), the sections below, `species` (a list of "
+             "the species mappings; default: the paper's small driven and large disks) and `plate` (only with a "
+             "species that has `plate: true`).", ""]
+    sections = dict(SECTIONS)
+    sections["species"] = SPECIES
+    sections["plate"] = PLATE
+    for sec, schema in sections.items():
+        lines += [f"## `{sec}`" + (" (each entry of the list)" if sec == "species" else ""), "",
+                  "| key | type | default | unit | allowed |", "|---|---|---|---|---|"]
+        for name, key in schema.items():
+            if key.default is REQUIRED:
+                default = "required"
+            else:
+                default = "null" if key.default is None else f"`{yaml.safe_dump(key.default, default_flow_style=True).strip().removesuffix('...').strip()}`"
+            kind = _typename(key.kind) + (", or null" if key.nullable else "")
+            unit = KEY_UNITS.get(f"{sec}.{name}", "")
+            lines.append(f"| `{name}` | {_cell(kind)} | {_cell(default)} | {_cell(unit)} | {_cell(key.allowed)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] != ["--markdown"]:
+        sys.exit("usage: python -m taichi_gran.scene --markdown   (prints docs/scene-keys.md)")
+    sys.stdout.write(scene_keys_markdown())

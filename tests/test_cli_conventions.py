@@ -106,3 +106,46 @@ def test_render_logs_instead_of_printing(tmp_path, capsys, caplog):
     files = render_run(run, frames="-1", out_dir=tmp_path / "frames", size=64, progress=True)
     assert capsys.readouterr().out == ""
     assert [r.getMessage() for r in caplog.records if r.name == "taichi_gran.render"] == [f"wrote {files[0]}"]
+
+
+def test_the_scene_key_reference_is_the_schema():
+    """docs/scene-keys.md is generated from the schema (python -m taichi_gran.scene --markdown):
+    every key of every section is in it with its default, and the committed file is up to date."""
+    from pathlib import Path
+
+    from taichi_gran.scene import SECTIONS, scene_keys_markdown
+
+    text = scene_keys_markdown()
+    committed = (Path(__file__).parents[1] / "docs" / "scene-keys.md").read_text()
+    assert committed == text, "docs/scene-keys.md is stale: python -m taichi_gran.scene --markdown > docs/scene-keys.md"
+    for sec, schema in SECTIONS.items():
+        assert f"## `{sec}`" in text
+        for name in schema:
+            assert f"| `{name}` |" in text, (sec, name)
+    assert "| `dt` | a number | `0.001` | T | > 0 |" in text
+
+
+def test_help_shows_the_defaults(capsys):
+    import pytest as _pytest
+
+    from taichi_gran.cli import main as _main
+
+    with _pytest.raises(SystemExit):
+        _main(["render", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "pixels of the longer box side (default: 1000)" in out and "(default: species)" in out
+    assert "(default: None)" not in out and "(default: False)" not in out
+
+
+def test_progress_is_shown_in_a_script_without_logging_configured():
+    """Simulation.run(progress=True) in a plain script (or Jupyter, where stderr is no terminal)
+    shows its progress lines although nobody configured logging."""
+    import subprocess
+    import sys
+
+    code = ("from taichi_gran import Scene, Simulation\n"
+            "Simulation(Scene.from_dict({'name': 'p', 'system': {'n': 60, 'phi': 0.8, 'seed': 5},"
+            " 'drive': {'omega': 62.83185307179586}})).run(cycles=4, progress=True)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "p: 100%, 4/4 cycles" in p.stderr, p.stderr
