@@ -352,7 +352,10 @@ def main(argv=None) -> int:
 
 #: integer options and the range they accept (4096: far above any core or worker count here, and a
 #: typo's 10**6 workers or seeds would start that many processes or runs)
-BOUNDS = {"threads": (1, 4096), "workers": (1, 4096), "seeds": (1, 4096)}
+BOUNDS = {"threads": (1, 4096), "workers": (1, 4096), "seeds": (1, 4096),
+          # an image side beyond 16384 px is gigabytes of memory; S(0, q_y) beyond k = 10**5 is finer than any
+          # box here resolves
+          "size": (2, 16384), "k_max": (1, 100_000)}
 
 
 def _check_options(args) -> None:
@@ -360,7 +363,7 @@ def _check_options(args) -> None:
     for name, (lo, hi) in BOUNDS.items():
         value = getattr(args, name, None)
         if value is not None and not lo <= value <= hi:
-            raise ValueError(f"--{name} = {value}: must be an integer from {lo} to {hi}")
+            raise ValueError(f"--{name.replace('_', '-')} = {value}: must be an integer from {lo} to {hi}")
     out = getattr(args, "out", None)
     if out is not None and not str(out).strip():
         raise ValueError(f"--out = {out!r}: give a folder or file name (leave --out out for the default)")

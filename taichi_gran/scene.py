@@ -435,6 +435,11 @@ _SceneLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$|^[-+]?\.[0-9_]+[eE][-+]?[0-9]+$"""),
     list("-+0123456789."))
+# YAML 1.1 reads 1:30 as the base-60 number 90 (and 1:30.5 as 90.5): a scene key given that way is a
+# typo or a time, never a count, so such a value stays the string it looks like (and is refused as one)
+_SEXAGESIMAL = re.compile(r"^[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+(?:\.[0-9_]*)?$")
+for _first in "-+0123456789":
+    _SceneLoader.yaml_implicit_resolvers.setdefault(_first, []).insert(0, ("tag:yaml.org,2002:str", _SEXAGESIMAL))
 
 
 def load_yaml(data: bytes | str, source: str = "scene"):

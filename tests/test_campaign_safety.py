@@ -3,6 +3,7 @@ existing file by surprise, resume to the run's own target, sweeps that survive s
 ``taichi-gran info``, and messages that name the real problem."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -501,6 +502,8 @@ def test_run_quickstart_prefers_the_copy_scenes_copy_made(tmp_path, monkeypatch,
     (["sweep", "quickstart", "--out", ""], "--out = '': give a folder or file name"),
     (["run", "quickstart", "--out", " "], "--out = ' ': give a folder or file name"),
     (["render", "x.h5", "--out", ""], "--out = '': give a folder or file name"),
+    (["render", "x.h5", "--size", "0"], "--size = 0: must be an integer from 2 to 16384"),
+    (["analyze", "x.h5", "--k-max", "-3"], "--k-max = -3: must be an integer from 1 to 100000"),
 ])
 def test_option_bounds_are_one_line_errors(argv, words, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
@@ -508,3 +511,18 @@ def test_option_bounds_are_one_line_errors(argv, words, tmp_path, monkeypatch, c
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1, err
     assert not any(tmp_path.iterdir())  # nothing was started or written
+
+
+@pytest.mark.parametrize("text, words", [
+    ("system: {n: 1:30}", "system.n = '1:30': must be an integer"),  # YAML 1.1 would read 90
+    ("output: {cycles: 1:00:00}", "output.cycles = '1:00:00': must be an integer"),
+    ("integration: {neighbor_capacity: 1e6}", "integration.neighbor_capacity = 1000000.0: must be an integer"),
+    ("species: [{name: ~, radius: 0.5}]", "species[0].name = null: must be a string"),
+])
+def test_scene_values_yaml_reads_oddly_are_refused_by_key(tmp_path, text, words):
+    from taichi_gran.scene import SceneError
+
+    f = tmp_path / "odd.yaml"
+    f.write_text(f"name: odd\n{text}\n")
+    with pytest.raises(SceneError, match=re.escape(words)):
+        Scene.from_yaml(f)
