@@ -128,15 +128,24 @@ def _writable_run(path: str, what: str) -> None:
 def _analyze(args) -> int:
     from .analysis import analyze_file
 
+    from .runfile import holder
+
+    # a run being written is analysed as far as its recorded frames go, but not stored into: its
+    # writer owns the file (the results are printed only)
+    live = {path: holder(path) for path in args.runs}
     for path in args.runs:  # all of them first: a refusal comes before any long computation
-        _writable_run(path, "analyze stores its results in the file's /analysis group")
+        if live[path] is None:
+            _writable_run(path, "analyze stores its results in the file's /analysis group")
     opts = {}
     if args.transient is not None:
         opts["transient"] = args.transient
     if args.k_max is not None:
         opts["k_max"] = args.k_max
     for path in args.runs:
-        summary = analyze_file(path, **opts)
+        summary = analyze_file(path, write=live[path] is None, **opts)
+        if live[path] is not None:
+            log.info("%s: being written by %s: analysed its recorded frames; the results are not stored in "
+                     "it (analyze it again when the run has finished)", path, live[path])
         print(f"{path}:")
         for k, v in summary.items():
             print(f"  {k}: {v}")
@@ -213,8 +222,20 @@ def _export(args) -> int:
     return 0
 
 
+class _HelpWithDefaults(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` shows each option's default, except where there is none to show (None, a flag's
+    False) or the help text says it already."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="taichi-gran", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="taichi-gran", description=__doc__.splitlines()[0],
+                                formatter_class=_HelpWithDefaults)
     p.add_argument("--version", action=_VersionAction, help="show the package, Taichi and backend versions and exit")
     p.add_argument("--debug", action="store_true", help="show the Python traceback of an unexpected error")
     sub = p.add_subparsers(dest="command", required=True)
@@ -306,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .reproduce import add_parser as add_reproduce_parser
 
     add_reproduce_parser(sub)
+    for command in sub.choices.values():
+        command.formatter_class = _HelpWithDefaults
     return p
 
 
@@ -329,7 +352,10 @@ def main(argv=None) -> int:
 
 #: integer options and the range they accept (4096: far above any core or worker count here, and a
 #: typo's 10**6 workers or seeds would start that many processes or runs)
-BOUNDS = {"threads": (1, 4096), "workers": (1, 4096), "seeds": (1, 4096)}
+BOUNDS = {"threads": (1, 4096), "workers": (1, 4096), "seeds": (1, 4096),
+          # an image side beyond 16384 px is gigabytes of memory; S(0, q_y) beyond k = 10**5 is finer than any
+          # box here resolves
+          "size": (2, 16384), "k_max": (1, 100_000)}
 
 
 def _check_options(args) -> None:
@@ -337,7 +363,7 @@ def _check_options(args) -> None:
     for name, (lo, hi) in BOUNDS.items():
         value = getattr(args, name, None)
         if value is not None and not lo <= value <= hi:
-            raise ValueError(f"--{name} = {value}: must be an integer from {lo} to {hi}")
+            raise ValueError(f"--{name.replace('_', '-')} = {value}: must be an integer from {lo} to {hi}")
     out = getattr(args, "out", None)
     if out is not None and not str(out).strip():
         raise ValueError(f"--out = {out!r}: give a folder or file name (leave --out out for the default)")

@@ -344,6 +344,41 @@ def test_damaged_frames_and_checkpoints_are_named(tmp_path):
         Simulation.from_checkpoint(run)
 
 
+def test_damaged_scene_box_radii_and_species_are_named_never_used(tmp_path, capsys):
+    """The stored scene and the constant datasets carry checksums like the frames: damage is an error
+    naming what is damaged (exit 2), never a run or an analysis of wrong input; a damaged input met by
+    resume is damage, not a failed write, and the file's status stays as it was."""
+    run = tmp_path / "r.h5"
+    Simulation(Scene.from_dict(FAST)).run(cycles=2, out=run)
+    good = run.read_bytes()
+    for ds in ("particles/all/box/edges", "particles/all/radius", "particles/all/species"):
+        run.write_bytes(good)
+        _flip_byte(run, ds)
+        with pytest.raises(RunFileError, match=f"{ds}: checksum mismatch"):
+            read_run(run)
+        assert main(["analyze", str(run)]) == 2
+        assert f"{ds}: checksum mismatch" in capsys.readouterr().err
+    # one digit of the stored scene changed: still a valid scene, but not the one the run was made from
+    assert good.count(b"seed: 5") == 1
+    run.write_bytes(good.replace(b"seed: 5", b"seed: 6"))
+    for argv in (["resume", str(run), "--cycles", "1", "--quiet"], ["analyze", str(run)], ["info", str(run)]):
+        assert main(argv) == 2, argv
+        out = capsys.readouterr()
+        assert "attribute 'scene_yaml': checksum mismatch" in out.err + out.out, out
+    assert status(run) == "complete"
+    with h5py.File(run, "r+") as h:  # missing metadata: a named error, not an 'unexpected error: KeyError'
+        del h["parameters/taichi_gran"].attrs["scene_yaml"]
+    assert main(["resume", str(run), "--quiet"]) == 2
+    assert "lacks attribute 'scene_yaml'" in capsys.readouterr().err
+    # a damaged tracer step met while resume cuts the frames after the checkpoint
+    run.write_bytes(good)
+    _flip_byte(run, "particles/tracers/position/step")
+    assert main(["resume", str(run), "--cycles", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "/particles/tracers/position/step: checksum mismatch" in err and "cannot write" not in err, err
+    assert status(run) == "complete" and frames(run)["position"].shape[0] == 3
+
+
 def test_frames_that_are_not_the_recorded_ones_are_refused(tmp_path):
     run = tmp_path / "r.h5"
     Simulation(Scene.from_dict(FAST)).run(cycles=2, out=run)
@@ -593,3 +628,44 @@ def test_property_malformed_or_duplicated_yaml_is_a_scene_error(tmp_path_factory
     path.write_text(f"{sec}:\n  {name}: {junk}\n")  # every junk value is malformed YAML
     with pytest.raises(SceneError, match="not valid YAML"):
         Scene.from_yaml(path)
+
+
+# ------------------------------------------------------------------ a file-size limit (ulimit -f, FAT32)
+_UNDER_LIMIT = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # (Python ignores it already; a shell's ulimit -f may not)
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+from taichi_gran.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _under_limit(limit, *argv):
+    return subprocess.run([sys.executable, "-c", _UNDER_LIMIT, str(limit), *map(str, argv)], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_a_file_size_limit_keeps_every_frame_and_a_resume_under_it_leaves_the_file_alone(tmp_path):
+    """RLIMIT_FSIZE (ulimit -f) is met like a full disk: the run stops at the frame that would pass it
+    (exit 4, the limit named), the file is no truncated HDF5 file but says failed and every recorded
+    frame reads back; a resume under a smaller limit is refused without touching a byte, one under a
+    larger one goes on and stops the same way."""
+    scene = tmp_path / "big.yaml"
+    scene.write_text(yaml.safe_dump(dict(FAST, name="big", output={"cycles": 200, "checkpoint_every": 10})))
+    p = _under_limit(600_000, "run", scene, "--out", tmp_path, "--quiet")
+    assert p.returncode == 4, p.stderr
+    assert "RLIMIT_FSIZE" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    run = tmp_path / "big.h5"
+    assert status(run).startswith("failed: ") and run.stat().st_size <= 600_000
+    n = read_run(run).frames.shape[0]
+    assert n >= 2 and read_frame(run, -1)["step"] == 100 * (n - 1)
+    before, first = run.read_bytes(), frames(run)
+    p = _under_limit(len(before) + 1000, "resume", run, "--quiet")
+    assert p.returncode == 4 and "RLIMIT_FSIZE" in p.stderr, p.stderr
+    assert run.read_bytes() == before
+    p = _under_limit(900_000, "resume", run, "--quiet")
+    assert p.returncode == 4, p.stderr
+    m = read_run(run).frames.shape[0]
+    assert m > n and read_frame(run, -1)["step"] == 100 * (m - 1) and status(run).startswith("failed: ")
+    assert all(np.array_equal(frames(run)[k][:n], first[k]) for k in first)

@@ -22,9 +22,12 @@ previous writer keeps its tracers in ``/observables/tracers``.
 """
 from __future__ import annotations
 
+import contextlib
 import getpass
+import json
 import math
 import os
+import resource
 import shutil
 from pathlib import Path
 
@@ -33,8 +36,9 @@ import numpy as np
 
 from .. import __version__
 from ..errors import RunFileError, RunWriteError, failure_cause
-from .lock import WriterLock
-from .layout import FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields, tracer_datasets
+from .lock import WriterLock, WriteSections
+from .layout import (CHECKED_PARAMETERS, FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields,
+                     parameter_digest, tracer_datasets)
 
 #: the HDF5 filter arguments that add a checksum to every chunk (damage is detected on read)
 CHECKSUM = {"fletcher32": True}
@@ -54,6 +58,46 @@ FRAME_OVERHEAD = 4096
 def free_bytes(directory) -> int:
     """Free bytes on the file system holding ``directory`` (what a non-root writer may use)."""
     return shutil.disk_usage(directory).free
+
+
+#: the largest file of the file systems that limit it (FAT32: 4 GiB - 1 byte), by type in /proc/mounts
+FS_MAX_FILE = {"vfat": 2**32 - 1, "msdos": 2**32 - 1, "fat": 2**32 - 1, "umsdos": 2**32 - 1}
+#: bytes a run file keeps below a file-size limit: what HDF5 writes when the file is closed (its
+#: bookkeeping, the status). A limit, unlike a full disk, cannot be undone by giving a reserve
+#: file back, so the writer never goes closer to it than this.
+LIMIT_MARGIN = 256 * 1024
+
+
+def _fs_type(path) -> str | None:
+    """The type of the file system holding ``path`` (the longest mount point above it), or None."""
+    try:
+        target = os.path.realpath(path)
+        best, kind = "", None
+        with open("/proc/self/mounts") as f:
+            for line in f:
+                parts = line.split()
+                if len(parts) < 3:
+                    continue
+                point = parts[1].replace("\\040", " ")
+                if (target == point or target.startswith(point.rstrip("/") + "/")) and len(point) >= len(best):
+                    best, kind = point, parts[2]
+        return kind
+    except OSError:
+        return None
+
+
+def file_size_limit(directory) -> tuple[int, str] | None:
+    """The largest size a file written in ``directory`` may reach, and why: this process's
+    RLIMIT_FSIZE (``ulimit -f``; a write past it fails with EFBIG, or kills a process that does not
+    ignore SIGXFSZ) or the file system's own limit (FAT32's 4 GiB); None if there is none."""
+    limits = []
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY:
+        limits.append((int(soft), "the file-size limit of this process (ulimit -f, RLIMIT_FSIZE)"))
+    kind = _fs_type(directory)
+    if kind in FS_MAX_FILE:
+        limits.append((FS_MAX_FILE[kind], f"the largest file a {kind} file system holds"))
+    return min(limits) if limits else None
 
 
 def _quietly(action) -> None:
@@ -175,6 +219,7 @@ class RunWriter:
         self._replaces = None  # --overwrite: the old file this one replaces at its first checkpoint
         self.kept_old = False  # --overwrite: the new run stopped early and the old file was kept
         self._reserve = None
+        self._sections = None  # readers of the file while it is written (runfile.lock.WriteSections)
         #: the per-particle fields each frame stores (output.fields; a resumed file's own)
         self.fields = tuple(f for f in FRAME_FIELDS if f in scene["output"].get("fields", FRAME_FIELDS))
         self._n_tracers = len(tracer_ids)
@@ -209,7 +254,9 @@ class RunWriter:
             self._file.unlink(missing_ok=True)  # left by a dead process of the same pid; we hold the lock
         self._check_room("the first frame and checkpoint", self._frame_bytes + self._checkpoint_bytes)
         try:
-            self.h5 = h5py.File(self._file, "x", rdcc_nbytes=0)  # "x": fails if it exists, never truncates
+            # "x": fails if it exists, never truncates; without HDF5's lock, which would keep every reader out
+            # (ours keeps other writers out; readers wait for our write sections instead: runfile.lock)
+            self.h5 = h5py.File(self._file, "x", rdcc_nbytes=0, locking=False)
         except FileExistsError:
             raise RunFileError(f"{self._file}: exists already (made by another process meanwhile); "
                                f"nothing was written") from None
@@ -219,9 +266,11 @@ class RunWriter:
                                    f"nothing was written") from None
             raise RunWriteError(f"{self._file}: cannot create: {failure_cause(e)}") from None
         self._reserve = self._make_reserve()
+        self._sections = WriteSections(self._file)
         try:
-            self._create_layout(scene, state, tracer_ids)
-            self.h5.flush()
+            with self._section():
+                self._create_layout(scene, state, tracer_ids)
+                self.h5.flush()
         except Exception as e:
             self._fail("the file's layout", e)
             self.close("failed: cannot write the file's layout")
@@ -238,20 +287,30 @@ class RunWriter:
                 else "the next frame and checkpoint")
         self._check_room(what, max(1, again) * self._frame_bytes + self._checkpoint_bytes)
         try:
-            self.h5 = h5py.File(self.path, "r+", rdcc_nbytes=0)
+            self.h5 = h5py.File(self.path, "r+", rdcc_nbytes=0, locking=False)  # (as in _create)
         except OSError as e:
             raise RunFileError(f"{self.path}: cannot open to append ({e})") from None
         self._reserve = self._make_reserve()
+        self._sections = WriteSections(self._file)
         self.fields = frame_fields(self.h5)
         self._frame_bytes = frame_bytes(state.n, self._n_tracers, self.steps_per_frame, self.fields)
+        try:  # read, before anything is changed, what the truncation needs: damage there is the input's,
+            keep = self._kept_after(state.step)  # not a failed write, and leaves the file's status alone
+        except RunFileError:
+            _quietly(self.h5.close)
+            self.h5 = None
+            self._release_reserve()
+            self._sections.close()
+            raise
         try:
-            self._truncate_after(state.step)
-            if "analysis" in self.h5:  # it describes the frames before the resume
-                del self.h5["analysis"]
-            self.h5.attrs["status"] = "running"
-            if self.target_step is not None:
-                self.h5.attrs["target_step"] = self.target_step
-            self.h5.flush()
+            with self._section():
+                self._truncate_after(keep)
+                if "analysis" in self.h5:  # it describes the frames before the resume
+                    del self.h5["analysis"]
+                self.h5.attrs["status"] = "running"
+                if self.target_step is not None:
+                    self.h5.attrs["target_step"] = self.target_step
+                self.h5.flush()
         except Exception as e:
             self._fail("the resumed file's frames", e)
             self.close("failed: cannot truncate the frames after the checkpoint")
@@ -288,7 +347,8 @@ class RunWriter:
         box = part.create_group("box")
         box.attrs["dimension"] = 2
         box.attrs["boundary"] = np.array([b"periodic", b"periodic"])
-        box.create_dataset("edges", data=np.array(state.box, dtype=np.float64)).attrs["unit"] = UNITS["length"]
+        box.create_dataset("edges", data=np.array(state.box, dtype=np.float64),
+                           **CHECKSUM).attrs["unit"] = UNITS["length"]
         n = state.n
         for name in self.fields:
             shape = (n,) + FIELD_SHAPES[name]
@@ -301,8 +361,8 @@ class RunWriter:
             # frames are not compressed: float64 coordinates of a disordered packing shrink by 11-12 % only,
             # for +1.2 % of the run time (docs/file-layout.md); the tracer samples below shrink by 36 %
         part["position"].attrs["unwrapped"] = 1
-        part.create_dataset("species", data=state.species_by_id())
-        part.create_dataset("radius", data=state.radii()).attrs["unit"] = UNITS["length"]
+        part.create_dataset("species", data=state.species_by_id(), **CHECKSUM)  # (checked like the frames)
+        part.create_dataset("radius", data=state.radii(), **CHECKSUM).attrs["unit"] = UNITS["length"]
         p = h.create_group("parameters/taichi_gran")
         p.attrs["scene_yaml"] = scene.to_yaml()
         p.attrs["package_version"] = __version__
@@ -312,6 +372,8 @@ class RunWriter:
         p.attrs["dt"] = scene["integration"]["dt"]
         p.attrs["period"] = 2 * math.pi / scene["drive"]["omega"]
         p.attrs["steps_per_frame"] = self.steps_per_frame
+        # what a resume and the analysis trust, with its checksum: damage is named, never run with
+        p.attrs["sha256"] = json.dumps({k: parameter_digest(p.attrs[k]) for k in CHECKED_PARAMETERS})
         h.attrs["frames_written"] = 0  # its presence marks a file whose frames readers can verify
         h.attrs["last_frame_step"] = -1
         if self.target_step is not None:  # where the run ends: resume continues to it, complete means reached
@@ -345,16 +407,40 @@ class RunWriter:
 
     # ------------------------------------------------------------------ checked writing
     def _check_room(self, what: str, nbytes: int) -> None:
-        """Refuse a write that would not fit in the free space of the run's file system."""
+        """Refuse a write that would not fit in the free space of the run's file system, or that would
+        take the file past a file-size limit (where HDF5 could not even close it: a file cut short)."""
+        directory = self.path.parent if self.path.parent.exists() else Path.cwd()
         try:
-            free = free_bytes(self.path.parent if self.path.parent.exists() else Path.cwd())
+            free = free_bytes(directory)
         except OSError:
-            return  # no way to ask (an odd file system): the write itself is still checked
-        if free < nbytes:
+            free = None  # no way to ask (an odd file system): the write itself is still checked
+        if free is not None and free < nbytes:
             if self.failed is None:
                 self.failed = (f"{self.path}: cannot write {what}: not enough free space (it needs about "
                                f"{_mib(nbytes)}, the file system has {_mib(free)} free)")
             raise RunWriteError(self.failed)
+        limit = file_size_limit(directory)
+        if limit is not None:
+            size = self._file_size()
+            if size + nbytes + LIMIT_MARGIN > limit[0]:
+                if self.failed is None:
+                    self.failed = (f"{self.path}: cannot write {what}: the file would grow past {limit[1]}, "
+                                   f"{_mib(limit[0])} (it is {_mib(size)} and needs about {_mib(nbytes)} more, "
+                                   f"with {_mib(LIMIT_MARGIN)} kept for closing it)")
+                raise RunWriteError(self.failed)
+
+    def _file_size(self) -> int:
+        """The bytes the run file takes now (0 before it exists): HDF5's own end of file while open."""
+        if self.h5 is not None:
+            try:
+                return int(self.h5.id.get_filesize())
+            except Exception:
+                pass
+        target = getattr(self, "_file", None) or self.path
+        try:
+            return os.stat(target).st_size
+        except OSError:
+            return 0
 
     def _fail(self, what: str, exc: BaseException) -> RunWriteError:
         """Record the first failed write (later ones only repeat it) and return the error to raise."""
@@ -362,12 +448,17 @@ class RunWriter:
             self.failed = f"{self.path}: cannot write {what}: {failure_cause(exc)}"
         return RunWriteError(self.failed)
 
+    def _section(self):
+        """A change of the file, up to its flush, that readers must not see half-way (runfile.lock)."""
+        return self._sections.section() if self._sections is not None else contextlib.nullcontext()
+
     def _checked(self, what: str, write) -> None:
         """Run ``write()``; any failure stops this writer with one message naming the file and the cause."""
         if self.failed is not None:
             raise RunWriteError(self.failed)
         try:
-            write()
+            with self._section():
+                write()
         except Exception as e:
             raise self._fail(what, e) from None
 
@@ -413,12 +504,24 @@ class RunWriter:
             if name != "id" and isinstance(ds, h5py.Dataset) and ds.shape[0] > keep:
                 ds.resize(keep, axis=0)
 
-    def _truncate_after(self, step: int) -> None:
-        """Drop frames and tracer samples written after ``step`` (a resume from an older checkpoint)."""
-        h = self.h5
+    def _kept_after(self, step: int) -> list:
+        """For each frame and sample group: (group, entries up to ``step``, their steps), read checked.
+
+        Raises:
+            RunFileError: a step dataset is damaged (named).
+        """
+        from .reader import CheckedDataset
+
+        plan = []
         for g, kind in self._sample_groups():
-            steps = g["step"][...]
-            keep = int(np.searchsorted(steps, step, side="right"))
+            steps = np.asarray(CheckedDataset(g["step"], self.path)[...])
+            plan.append((g, int(np.searchsorted(steps, step, side="right")), steps))
+        return plan
+
+    def _truncate_after(self, plan: list) -> None:
+        """Drop the frames and tracer samples after the checkpoint (``plan`` from :meth:`_kept_after`)."""
+        h = self.h5
+        for g, keep, steps in plan:
             self._cut(g, keep)
             if g.name == "/particles/all/position" and "frames_written" in h.attrs:
                 h.attrs["frames_written"] = keep
@@ -570,18 +673,21 @@ class RunWriter:
             self._lock.release()
             return
         h = self.h5
-        if self.failed is not None:
-            status = f"failed: {self.failed}"
-            self._release_reserve()  # first: closing the file needs a little room
-            _quietly(self._rollback)
 
         def set_status():
             h.attrs["status"] = status
 
-        # a file that cannot take its status any more keeps the frames it recorded: nothing to raise
-        _quietly(set_status)
-        _quietly(h.close)
+        with self._section():
+            if self.failed is not None:
+                status = f"failed: {self.failed}"
+                self._release_reserve()  # first: closing the file needs a little room
+                _quietly(self._rollback)
+            # a file that cannot take its status any more keeps the frames it recorded: nothing to raise
+            _quietly(set_status)
+            _quietly(h.close)
         self.h5 = None
+        if self._sections is not None:
+            self._sections.close()
         self._release_reserve()
         if self._replaces is not None:
             self._finish_overwrite(status)
