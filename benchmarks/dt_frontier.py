@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from taichi_gran.analysis import Activity, read_run
+from taichi_gran.errors import RunFileError
 from taichi_gran.analysis.demixing import DemixingOrder, classify
 
 REF_DT = 0.001
@@ -59,12 +60,21 @@ def _rates(folders) -> dict[str, float]:
 def collect(folders) -> list[dict]:
     rates = _rates(folders)
     groups: dict[tuple, dict[float, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    seen = set()
     for folder in folders:
         for p in sorted(Path(folder).glob("*.h5")):
-            run = read_run(p, load_frames=False)
+            try:
+                run = read_run(p, load_frames=False)
+            except RunFileError:  # being written (an older writer holds HDF5's lock) or damaged
+                continue
             if run.status != "complete":
                 continue
             sc = yaml.safe_load(run.scene_yaml)
+            key = (sc["name"].split("__")[0], sc["system"]["phi"], sc["drive"]["F0"], sc["integration"]["dt"],
+                   sc["system"]["seed"])
+            if key in seen:  # the same seed in two folders must not shrink σ
+                continue
+            seen.add(key)
             system = f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}"
             obs = observables(p)
             obs["_cycles_per_s"] = rates.get(p.name, float("nan")) * sc["integration"]["dt"] * sc["drive"]["omega"] / (2 * math.pi)

@@ -280,7 +280,7 @@ def run_point(task: dict) -> dict:
         was stopped before this point started; its file is untouched).
     """
     from .simulation import RunInterrupted, Simulation, SimulationError
-    from .sweep_stop import StopPoll, running_points
+    from .sweep_stop import StopPoll
 
     t0 = time.perf_counter()
     summary = {"label": task["label"], "path": task["path"], "parameters": task["parameters"],
@@ -293,7 +293,6 @@ def run_point(task: dict) -> dict:
         return _jsonable(summary)
     sim = None
     step0 = 0  # the step this call starts from (a resumed point's checkpoint step)
-    running_points.append(task["label"])
     try:
         scene = Scene.from_dict(task["scene"], source=task["label"])
         cycles = scene["output"]["cycles"] if task["cycles"] is None else int(task["cycles"])
@@ -314,8 +313,6 @@ def run_point(task: dict) -> dict:
         summary["status"] = f"failed: {e}"
     except Exception as e:  # anything else (disk full, a file in the way) fails this point only
         summary["status"] = f"failed: {type(e).__name__}: {e}"
-    finally:
-        running_points.remove(task["label"])
     if sim is not None:
         summary["steps"] = int(sim.state.step)
         # kernel-time rate of the steps this call ran, the number `taichi-gran run` reports

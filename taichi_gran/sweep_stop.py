@@ -17,8 +17,6 @@ from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-#: labels of the points this worker process runs now
-running_points: list[str] = []
 #: the signal this worker process received (NoteSignals), if any
 worker_signal: list[int] = []
 #: seconds between two looks at the stop file (a stat; on NFS it may take a round trip)

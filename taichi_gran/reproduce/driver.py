@@ -15,11 +15,11 @@ from .fig4_long import Fig4Long
 from .phi_star import PhiStar
 from .runs import CAMPAIGNS, FIG_RUNS, FIGURES, ensure_runs, existing_runs
 from .stripe_map import StripeMap
+from .tables import read_table, write_table
 
 #: Every target: the paper's figures and the searches.
 FIGURE_CLASSES: dict[str, type[Figure]] = {**PAPER_FIGURES, PhiStar.name: PhiStar, Fig4Long.name: Fig4Long,
                                                StripeMap.name: StripeMap}
-from .tables import read_table, write_table
 
 log = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .collectors import _scene_of, msd_table, tracer_table
 from .figures import Figure, _n_small
-from .phi_star import MU_S_M_S_G
+from .runs import MU_S_M_S_G
 from .tables import fit_slope, read_table
 
 REFERENCE = "fig4"  # beside this figure's folder: the Δt = 0.001 curves of `reproduce fig4`
@@ -37,10 +37,25 @@ class Fig4Long(Figure):
     name, title = "fig4-long", "Claim 3: the fluid's terminal diffusion and the passive disks' rests"
     panels = (1, 3)
 
+    def _readable(self, folder: str) -> list:
+        """The runs of ``folder`` that can be read now (an older writer may hold one under HDF5's lock)."""
+        from ..errors import RunFileError
+        from ..runfile import RunFile
+
+        ok = []
+        for p in self.runs.get(folder, []):
+            try:
+                with RunFile(p):
+                    ok.append(p)
+            except RunFileError as e:
+                self._unread.append(f"{p.name}: {str(e).splitlines()[0][:160]}")
+        return ok
+
     def collect(self):
-        tables, info = {}, {"dt_check": {}, "long": {}, "rest": {}}
+        self._unread = []
+        tables, info = {}, {"dt_check": {}, "long": {}, "rest": {}, "not_readable_now": self._unread}
         # --- Δt check against the Δt = 0.001 curves of Fig. 4
-        for p in self.runs.get("fig4_long/dt_check", []):
+        for p in self._readable("fig4_long/dt_check"):
             d = _scene_of(p)
             f = round(d["drive"]["F0"] / MU_S_M_S_G, 3)
             msd, _ = msd_table(p, transient=None if self.quick else 100)
@@ -60,7 +75,7 @@ class Fig4Long(Figure):
                 "msd_at": {str(m): _at(r["m"], r["msd"], m) for m in LAGS},
                 "slopes": {f"{lo}-{hi}": fit_slope(r["m"], r["msd"], lo, hi) for lo, hi in WINDOWS}}
         # --- the long run
-        for p in self.runs.get("fig4_long/long", []):
+        for p in self._readable("fig4_long/long"):
             msd, m_info = msd_table(p, transient=None if self.quick else 100)
             tables["msd_long"] = msd
             m, slope, n_or = msd["m"], msd["slope"], msd["n_origins"]
@@ -81,7 +96,7 @@ class Fig4Long(Figure):
         # --- rests against the passive disks' drag
         rest = {k: [] for k in ("F0_over_mu_m_g", "drag_large", "tracer", "below_1pct", "below_10pct", "flatness",
                                 "rms_speed")}
-        for p in self.runs.get("fig4_long/rest", []):
+        for p in self._readable("fig4_long/rest"):
             d = _scene_of(p)
             tr = tracer_table(p, 100, count=5, every=1)
             big = [k[3:] for k in tr if k.startswith("vx_") and int(k[3:]) >= _n_small(p)]

@@ -24,8 +24,8 @@ import numpy as np
 
 from .collectors import _scene_of
 from .figures import Figure
+from .runs import MU_S_M_S_G
 
-MU_S_M_S_G = 4.0 / 3.0 * math.pi * 0.5**3 * 1.0 * 1.0  # μ_s m_s g of the paper's small disk (μ_s = 1, ρ = g = 1)
 ACTIVE_A = 0.05  # ⟨A⟩ over the last 20 % at or above this, and
 PLATEAU_SLOPE = -0.25  # d log A / d log n over the last decade above this: active (a plateau, not a slow decay)
 TAU_THRESHOLDS = (0.1, 0.01)
@@ -68,28 +68,35 @@ def first_below(a: np.ndarray, threshold: float) -> tuple[float, bool]:
 
 
 def transition(phis: np.ndarray, active: np.ndarray) -> tuple[float, float, str]:
-    """(φ*, half-width, how) from the φ of each run and whether it is active (several seeds per φ allowed)."""
-    by_phi = {}
+    """(φ*, half-width, how) from the φ of each run and whether it is active (several seeds per φ allowed).
+
+    Each φ is active (every seed), absorbing (every seed) or "both" (seeds disagree). φ* lies just above the densest
+    absorbing φ below the loosest φ that is not absorbing: midway to it when that φ is active (half the gap as the
+    uncertainty), at it when its seeds disagree (half the larger gap to its neighbours). Absorbing φ above φ* are
+    reported as re-entrance."""
+    by_phi: dict[float, list[bool]] = {}
     for ph, ac in zip(phis, active):
         by_phi.setdefault(float(ph), []).append(bool(ac))
     ordered = sorted(by_phi)
     state = {ph: ("active" if all(v) else "absorbing" if not any(v) else "both") for ph, v in by_phi.items()}
-    if all(s == "active" for s in state.values()):
+    if all(state[ph] == "active" for ph in ordered):
         return float("nan"), float("nan"), f"below {ordered[0]:g} (all active)"
-    if all(s == "absorbing" for s in state.values()):
+    if all(state[ph] == "absorbing" for ph in ordered):
         return float("nan"), float("nan"), f"above {ordered[-1]:g} (all absorbing)"
-    both = [ph for ph in ordered if state[ph] == "both"]
-    if both:
-        return float(np.mean(both)), float((max(both) - min(both)) / 2), "seeds disagree at " + "; ".join(
-            f"{b:g}" for b in both)
-    act_min = min(ph for ph in ordered if state[ph] == "active")
-    abs_below = [ph for ph in ordered if state[ph] == "absorbing" and ph < act_min]
-    if not abs_below:
-        return float("nan"), float("nan"), f"below {act_min:g} (absorbing only above)"
-    lo = max(abs_below)
-    reentrant = [ph for ph in ordered if ph > act_min and state[ph] == "absorbing"]
-    how = "bracketed" + (f"; absorbing again at {' '.join(f'{r:g}' for r in reentrant)}" if reentrant else "")
-    return (lo + act_min) / 2, (act_min - lo) / 2, how
+    # the loosest φ above the densest absorbing φ of the low-density side that is not absorbing
+    first_abs = next(k for k, ph in enumerate(ordered) if state[ph] == "absorbing")
+    k = next((j for j in range(first_abs, len(ordered)) if state[ordered[j]] != "absorbing"), None)
+    if k is None:
+        return float("nan"), float("nan"), f"above {ordered[-1]:g} (absorbing from {ordered[first_abs]:g} on)"
+    lo, up = ordered[k - 1], ordered[k]
+    notes = [f"active at {', '.join(f'{ph:g}' for ph in ordered[:first_abs])} below"] if first_abs > 0 else []
+    reentrant = [ph for ph in ordered[k + 1:] if state[ph] == "absorbing"]
+    if reentrant:
+        notes.append(f"absorbing again at {' '.join(f'{r:g}' for r in reentrant)}")
+    if state[up] == "both":
+        gaps = [up - lo] + ([ordered[k + 1] - up] if k + 1 < len(ordered) else [])
+        return up, max(gaps) / 2, "; ".join([f"seeds disagree at {up:g}"] + notes)
+    return (lo + up) / 2, (up - lo) / 2, "; ".join(["bracketed"] + notes)
 
 
 class PhiStar(Figure):
@@ -262,13 +269,14 @@ def op_shape(cols: dict, f0: float, phi_star: float) -> dict:
 
 
 def _crossing(f0: np.ndarray, phi_star: np.ndarray) -> float | None:
-    """F0 at which φ*(F0) crosses PHI_STAR_TARGET (linear between bracketing drives), None if not bracketed."""
+    """F0 at which φ*(F0) crosses PHI_STAR_TARGET (linear between bracketing drives; a scanned drive whose φ*
+    equals it exactly is returned as it is), None if not bracketed."""
     ok = np.isfinite(phi_star)
-    f0, ps = f0[ok], phi_star[ok]
+    f0, ps = f0[ok], phi_star[ok] - PHI_STAR_TARGET
+    exact = np.nonzero(np.isclose(ps, 0.0, atol=1e-12))[0]
+    if exact.size:
+        return float(f0[exact[0]])
     for k in range(len(f0) - 1):
-        a, b = ps[k] - PHI_STAR_TARGET, ps[k + 1] - PHI_STAR_TARGET
-        if a == 0:
-            return float(f0[k])
-        if a * b < 0:
-            return float(f0[k] + (f0[k + 1] - f0[k]) * a / (a - b))
+        if ps[k] * ps[k + 1] < 0:
+            return float(f0[k] + (f0[k + 1] - f0[k]) * ps[k] / (ps[k] - ps[k + 1]))
     return None

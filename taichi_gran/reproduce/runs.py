@@ -7,6 +7,7 @@ checkpoint, a complete one skipped (a series goes through the Dask sweep of :mod
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,10 +29,19 @@ class Runs:
     settings: dict = field(default_factory=dict)
 
 
+#: μ_s m_s g, the sliding threshold of the paper's small disk (μ_s = 1, R = 0.5, ρ = g = 1): the surface system's
+#: drives are multiples of it (rounded to 6 digits, as the run labels spell them).
+MU_S_M_S_G = 4.0 / 3.0 * math.pi * 0.5**3
+
+
+def _mu_m_g(k: float) -> float:
+    return round(k * MU_S_M_S_G, 6)
+
+
 FIG_RUNS: dict[str, list[Runs]] = {
     "fig2": [Runs("viscous_phi082_mu0", "fig2")],
     "fig3": [Runs("viscous_phi082_mu1", "fig3")],
-    "fig4": [Runs("surface_fig4_phi0825", "fig4", {"drive.F0": [1.047198, 2.094395, 4.18879]})],
+    "fig4": [Runs("surface_fig4_phi0825", "fig4", {"drive.F0": [_mu_m_g(2), _mu_m_g(4), _mu_m_g(8)]})],
     "fig5": [Runs("scan_viscous_F0", "scan", {"drive.F0": [50, 100, 150, 200], "system.phi": [0.76, 0.775, 0.79]}),
              Runs("viscous_density_series", "fig5", {"system.phi": [0.74, 0.76, 0.79, 0.81]}),
              Runs("viscous_phi0775_mu1_stripes", "fig6")],
@@ -68,27 +78,27 @@ STRIPE_MAP_RUNS = [
 # The φ* scan (REPRODUCTION.md claim 6): F0 = 1.5, 2, 3 μ_s m_s g (μ_s m_s g = 0.5236) over φ = 0.74-0.83, and
 # F0 = 1 μ_s m_s g (the sliding threshold of a lone small disk) at two φ.
 PHI_STAR_RUNS = [
-    Runs("phi_star_scan", "phi_star/scan", {"drive.F0": [0.785398, 1.047198, 1.570796],
+    Runs("phi_star_scan", "phi_star/scan", {"drive.F0": [_mu_m_g(1.5), _mu_m_g(2), _mu_m_g(3)],
                                             "system.phi": [0.74, 0.76, 0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
-    Runs("phi_star_scan", "phi_star/F0_1", {"drive.F0": [0.523599], "system.phi": [0.78, 0.83]}),
+    Runs("phi_star_scan", "phi_star/F0_1", {"drive.F0": [_mu_m_g(1)], "system.phi": [0.78, 0.83]}),
     # added after the first scan: phi* = 0.76 at F0 = 4, 0.785 at F0 = 3, above 0.80 at F0 = 2
-    Runs("phi_star_scan", "phi_star/F0_2.5", {"drive.F0": [1.308997],
+    Runs("phi_star_scan", "phi_star/F0_2.5", {"drive.F0": [_mu_m_g(2.5)],
                                               "system.phi": [0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
     # seeds 2 and 3 at the chosen drive, F0 = 2.5 mu_s m_s g (phi* = 0.80-0.81 in the first scan)
-    Runs("phi_star_scan", "phi_star/F0_2.5_seed2", {"drive.F0": [1.308997], "system.seed": [2],
+    Runs("phi_star_scan", "phi_star/F0_2.5_seed2", {"drive.F0": [_mu_m_g(2.5)], "system.seed": [2],
                                                     "system.phi": [0.77, 0.78, 0.79, 0.80, 0.81, 0.82, 0.83]}),
-    Runs("phi_star_scan", "phi_star/F0_2.5_seed3", {"drive.F0": [1.308997], "system.seed": [3],
+    Runs("phi_star_scan", "phi_star/F0_2.5_seed3", {"drive.F0": [_mu_m_g(2.5)], "system.seed": [3],
                                                     "system.phi": [0.80, 0.81]}),
     # F0 = 4 (Figs. 9, 10 at dt = 0.001: phi* = 0.76) again at the scan's dt
-    Runs("phi_star_scan", "phi_star/F0_4", {"drive.F0": [2.094395], "system.phi": [0.74, 0.75, 0.76, 0.77, 0.78]}),
+    Runs("phi_star_scan", "phi_star/F0_4", {"drive.F0": [_mu_m_g(4)], "system.phi": [0.74, 0.75, 0.76, 0.77, 0.78]}),
 ]
 # Claim 3 (Fig. 4): the fluid's terminal diffusion (10⁴ cycles at Δt = 0.004, after a Δt check of Δ_s²(m) at the
 # series' lowest and highest F0), and the passive disks' rests against their drag γ_v (Fig. 4b).
 FIG4_LONG_RUNS = [
-    Runs("surface_fig4_long", "fig4_long/dt_check", {"drive.F0": [1.047198, 4.18879], "output.cycles": [2500],
+    Runs("surface_fig4_long", "fig4_long/dt_check", {"drive.F0": [_mu_m_g(2), _mu_m_g(8)], "output.cycles": [2500],
                                                      "system.seed": [1, 2]}),
     Runs("surface_fig4_long", "fig4_long/long"),
-    Runs("surface_fig4_phi0825", "fig4_long/rest", {"drive.F0": [1.047198, 4.18879],
+    Runs("surface_fig4_phi0825", "fig4_long/rest", {"drive.F0": [_mu_m_g(2), _mu_m_g(8)],
                                                     "species.large.drag": [5.0, 20.0, 50.0],
                                                     "output.cycles": [300]}),
 ]

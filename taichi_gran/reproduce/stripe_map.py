@@ -6,7 +6,8 @@ domains, bands ⊥ drive (the paper's stripes) or lanes ∥ drive — with the a
 A_end = ⟨A(n)⟩ over its last 10 % of cycles; the seeds of a state point are combined by
 :func:`~taichi_gran.analysis.demixing.classify_seeds` (stripes only where every seed agrees and the wavelength is
 at most 3/4 of the box). A run that is still going is classified at the cycles it has reached (its row says how
-many, and its target).
+many, and its target) once it has ``MIN_CYCLES``; files an older writer holds under HDF5's lock are listed in the
+summary as not readable now.
 
 The excursion A = F0/(ω √(γ_s² + m_s² ω²)) is the driven (small) disk's free amplitude (half the peak-to-peak
 X of :func:`taichi_gran.skin.drive_excursion`), the variable of Wysocki & Löwen's band window.
@@ -24,8 +25,9 @@ from .collectors import _scene_of
 from .figures import Figure
 
 CLASS_MARKERS = {"absorbing": "x", "mixed": "P", "isotropic domains": "o", "bands": "s", "lanes": "D",
-                 "overlap limit": "v"}
-OVERLAP_LIMIT = "overlap limit"  # a run stopped by integration.max_overlap: the contacts too soft for the drive
+                 "overlap limit": "v", "failed": "*"}
+OVERLAP_LIMIT = "overlap limit"  # stopped by integration.max_overlap at a stable Δt: the contacts too soft for the drive
+FAILED = "failed"  # stopped for another reason (an instability, a failed write): no physical class
 END_FRACTION = 0.1  # A_end: the mean activity over the last 10 % of the cycles run (at least 10)
 MIN_CYCLES = 10  # a run is classified once it has this many cycles (--quick runs 12)
 TREND_FRAMES = 8  # log-spaced frames at which the domain size ℓ(n) is followed
@@ -37,23 +39,25 @@ def drag_reading(scene: dict) -> str:
     return "gamma_v" if len(set(drags)) == 1 else "m_gamma_v"
 
 
-def run_row(path: Path) -> dict | None:
-    """One row of the map: the run's parameters, cycles, class and measures (None: not readable now)."""
+def run_row(path: Path) -> dict | str:
+    """One row of the map: the run's parameters, cycles, class and measures; or, for a run that cannot be
+    classified now, why ('not readable now: …' — e.g. written by a version whose writer holds HDF5's lock —,
+    or 'too short: n cycles')."""
     from ..analysis import Activity, read_run
     from ..analysis.demixing import DemixingOrder, classify
     from ..errors import RunFileError
 
     try:
         run = read_run(path)
-    except RunFileError:  # being written by the campaign (HDF5 lock) or damaged: reported by the caller
-        return None
+    except RunFileError as e:  # being written by an older writer that holds HDF5's lock, or damaged
+        return f"not readable now: {str(e).splitlines()[0][:160]}"
     sc = _scene_of(path)
     frames = run.frames
     n = frames.shape[0] - 1
     failed = run.status.startswith("failed")
     if n < (1 if failed else MIN_CYCLES):
         if not failed:
-            return None
+            return f"too short: {n} cycles"
         frames = np.concatenate([frames, frames[-1:]])  # stopped in its first cycle: classified by its status
         n = 1
     act = np.asarray(Activity().compute(frames).activity)
@@ -68,7 +72,7 @@ def run_row(path: Path) -> dict | None:
            "f": omega / (2 * math.pi), "phi": sc["system"]["phi"], "excursion": drive_excursion(sc) / 2,
            "seed": sc["system"]["seed"], "N": int(frames.shape[1]), "Lx": float(run.box[0]), "Ly": float(run.box[1]),
            "dt": sc["integration"]["dt"], "cycles": n, "target": sc["output"]["cycles"], "status": run.status,
-           "class": OVERLAP_LIMIT if run.status.startswith("failed") and "overlap" in run.status else classify(dm, a_end),
+           "class": (OVERLAP_LIMIT if "too soft" in run.status else FAILED) if failed else classify(dm, a_end),
            "A_end": a_end, "A_100": float(act[100]) if act.size > 100 else float("nan")}
     row["plateau_A"], row["plateau_end"] = plateau(act)
     row.update({k: v for k, v in dm.summary().items() if k not in ("mean_label", "slab_baseline", "q1")})
@@ -81,14 +85,22 @@ def run_row(path: Path) -> dict | None:
 
 def plateau(act: np.ndarray) -> tuple[float, float]:
     """Claim 4's quasi-plateau of A(n): its level, the median A over n = 100-300, and its end, the first cycle
-    n > 300 at which the running median of A over [n/1.25, n] falls below half that level (NaN: not within the
-    run; the level is NaN for runs shorter than 300 cycles)."""
+    n > 300 at which the median of A over the centred window [n/1.12, 1.12 n] falls below half that level (NaN:
+    not within the run; both NaN for runs shorter than 300 cycles). Found on a log grid of n, then refined cycle
+    by cycle between the last grid point above and the first below."""
     if act.size <= 300:
         return float("nan"), float("nan")
     level = float(np.median(act[100:301]))
-    for n in np.unique(np.round(np.logspace(math.log10(301), math.log10(act.size - 1), 60)).astype(int)):
-        if np.median(act[int(n / 1.25):n + 1]) < 0.5 * level:
-            return level, float(n)
+
+    def below(n: int) -> bool:
+        return bool(np.median(act[int(n / 1.12):min(act.size, int(1.12 * n) + 1)]) < 0.5 * level)
+
+    grid = np.unique(np.round(np.logspace(math.log10(301), math.log10(act.size - 1), 120)).astype(int))
+    prev = 300
+    for n in grid:
+        if below(n):
+            return level, float(next(m for m in range(prev + 1, n + 1) if below(m)))
+        prev = int(n)
     return level, float("nan")
 
 
@@ -110,7 +122,7 @@ class StripeMap(Figure):
         rows, unread = [], []
         for p in self._runs():
             r = run_row(p)
-            (rows.append(r) if r is not None else unread.append(Path(p).name))
+            (rows.append(r) if isinstance(r, dict) else unread.append(f"{Path(p).name}: {r}"))
         cols = {k: np.asarray([r[k] for r in rows]) for k in (rows[0] if rows else {})}
         points = defaultdict(list)
         for r in rows:
@@ -118,8 +130,9 @@ class StripeMap(Figure):
         pt = {k: [] for k in ("drag", "F0", "omega", "f", "phi", "excursion", "N", "seeds", "min_cycles", "class",
                                "seed_classes", "a1_mean", "Q2_mean", "peak_mean", "ell_over_L_mean")}
         for key, rs in sorted(points.items()):
-            if any(r["class"] == OVERLAP_LIMIT for r in rs):
-                cls = OVERLAP_LIMIT
+            stopped = [r["class"] for r in rs if r["class"] in (OVERLAP_LIMIT, FAILED)]
+            if stopped:
+                cls = OVERLAP_LIMIT if OVERLAP_LIMIT in stopped else FAILED
             else:
                 cls = classify_seeds([r["class"] for r in rs], [r["wavelength_ratio"] for r in rs])
             for k in ("drag", "F0", "omega", "f", "phi", "excursion", "N"):

@@ -146,9 +146,12 @@ class WriterLock:
             break
         self._fd = fd
         started = time.strftime("%Y-%m-%dT%H:%M:%S")
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid={os.getpid()} host={socket.gethostname()} started={started} {SECTIONS_MARK}\n".encode(),
-                  0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid={os.getpid()} host={socket.gethostname()} started={started} {SECTIONS_MARK}\n"
+                      .encode(), 0)
+        except OSError:
+            pass  # a full disk: the flock is the lock, the holder's description is best effort (and no fd leaks)
         return self
 
     def release(self) -> None:
