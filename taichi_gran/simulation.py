@@ -78,6 +78,9 @@ class Simulation:
         #: from_checkpoint: the run file's target step (None: none stored) and its last recorded frame's step
         self.stored_target_step: int | None = None
         self.last_frame_step: int | None = None
+        #: from_checkpoint: the frames recorded when the checkpoint was read; the first append checks that the
+        #: file still has them (another process may have continued it in between)
+        self.resumed_frames: int | None = None
 
     def _make_engine(self, structure: str, on_device: bool | None = None) -> Engine:
         internal = np.empty(self.state.n, np.int32)
@@ -201,7 +204,9 @@ class Simulation:
         writer = None
         if out is not None:
             writer = RunWriter(out, sc, st, spf, self._tracer_ids, overwrite=overwrite, append=append,
-                               target_step=st.step + steps)
+                               target_step=st.step + steps,
+                               expect_frames=self.resumed_frames if append else None)
+            self.resumed_frames = None  # from here on this simulation is the file's writer
         bar = None
         if progress:  # a bar on a terminal, else a log line every 5 % (taichi_gran.progress)
             from .progress import Progress
@@ -319,5 +324,6 @@ class Simulation:
         sim = cls(scene, state=state)
         sim.stored_target_step = None if target is None else int(target)
         sim.last_frame_step = last
+        sim.resumed_frames = n  # an append refuses a file another writer continued since (RunWriter)
         return sim
 

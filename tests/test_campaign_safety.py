@@ -526,3 +526,21 @@ def test_scene_values_yaml_reads_oddly_are_refused_by_key(tmp_path, text, words)
     f.write_text(f"name: odd\n{text}\n")
     with pytest.raises(SceneError, match=re.escape(words)):
         Scene.from_yaml(f)
+
+
+def test_a_resume_refuses_a_file_another_process_continued_since_its_checkpoint_was_read(tmp_path):
+    """Two resumes read the same checkpoint; the first continues the run. The second, whose state is now
+    stale, must not drop the frames the first wrote (it would take the lock only after the first is done)."""
+    path = tmp_path / "race.h5"
+    Simulation(Scene.from_dict(FAST)).run(cycles=2, out=path)
+    first, second = Simulation.from_checkpoint(path), Simulation.from_checkpoint(path)
+    first.run(steps=first.steps_left(4), out=path, append=True)
+    steps = frame_steps(path)
+    assert len(steps) == 5  # frames at cycles 0-4
+    with pytest.raises(RunFileError, match="changed since its checkpoint was read"):
+        second.run(steps=second.steps_left(5), out=path, append=True)
+    assert frame_steps(path) == steps and status(path) == "complete"
+    # a fresh resume of the same file goes on as usual
+    third = Simulation.from_checkpoint(path)
+    third.run(steps=third.steps_left(5), out=path, append=True)
+    assert len(frame_steps(path)) == 6

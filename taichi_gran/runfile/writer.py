@@ -37,6 +37,7 @@ import numpy as np
 from .. import __version__
 from ..errors import RunFileError, RunWriteError, failure_cause
 from .lock import WriterLock, WriteSections
+from .reader import recorded_frames
 from .layout import (CHECKED_PARAMETERS, FIELD_SHAPES, FRAME_FIELDS, SCHEMA, TRACERS, UNITS, frame_fields,
                      parameter_digest, tracer_datasets)
 
@@ -207,8 +208,11 @@ class RunWriter:
     """
 
     def __init__(self, path, scene, state, steps_per_frame: int, tracer_ids=(), overwrite=False, append=False,
-                 target_step: int | None = None):
+                 target_step: int | None = None, expect_frames: int | None = None):
         self.path = Path(path)
+        # append: the recorded frame count the resumed state was read with; another writer that resumed and
+        # wrote in between (after that read, before our lock) must not have its frames dropped
+        self._expect_frames = expect_frames
         self.target_step = None if target_step is None else int(target_step)
         self.steps_per_s = None  # the run's speed, recorded with each frame when the caller sets it
         self._lock = WriterLock(self.path)
@@ -290,6 +294,16 @@ class RunWriter:
             self.h5 = h5py.File(self.path, "r+", rdcc_nbytes=0, locking=False)  # (as in _create)
         except OSError as e:
             raise RunFileError(f"{self.path}: cannot open to append ({e})") from None
+        if self._expect_frames is not None:
+            try:
+                now = recorded_frames(self.h5, self.path)
+            except RunFileError:
+                now = None
+            if now != self._expect_frames:
+                _quietly(self.h5.close)
+                self.h5 = None
+                raise RunFileError(f"{self.path}: changed since its checkpoint was read ({self._expect_frames} "
+                                   f"frames then, {now} now: another process continued it); resume again")
         self._reserve = self._make_reserve()
         self._sections = WriteSections(self._file)
         self.fields = frame_fields(self.h5)
