@@ -90,7 +90,7 @@ def collect(folders) -> list[dict]:
                 e = {"system": system, "dt": dt, "observable": obs, "values": vals, "seeds": len(vals),
                      "cycles_per_s": cost}
                 if obs == "class":
-                    e["same_as_reference"] = ref is not None and sorted(vals) == sorted(r[obs] for r in ref)
+                    e["same_as_reference"] = ref is not None and set(vals) == {r[obs] for r in ref}
                     report.append(e)
                     continue
                 v = np.asarray(vals, float)
@@ -137,7 +137,8 @@ def markdown(report, front) -> str:
             if e is None:
                 cells.append("")
             elif obs == "class":
-                cells.append("/".join(sorted(set(e["values"]))) + ("" if dt == REF_DT or e["same_as_reference"] else " ≠"))
+                cells.append("/".join(sorted(set(e["values"]))) + f" (n = {e['seeds']})"
+                             + ("" if dt == REF_DT or e["same_as_reference"] else " ≠"))
             elif dt == REF_DT:
                 cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} (n = {e['seeds']})")
             else:

@@ -122,10 +122,16 @@ class Simulation:
             return
         pid = int(self.state.tag[status.error_particle])
         what = status.describe(self.engine.model.v_max, self.engine.model.max_overlap)
-        if status.error == Err.OVERLAP and self.dt <= self.scene["integration"]["dt_safety"] * self.dt_limit:
+        stable = self.dt <= self.scene["integration"]["dt_safety"] * self.dt_limit
+        if status.error == Err.OVERLAP and stable:
             # a stable Δt: the contacts are too soft for the forces (e.g. F0/k_n near the disks' size)
             why = (f"the contacts are too soft for the forces (integration.max_overlap; raise contact.kn or lower "
                    f"drive.F0; dt = {self.dt:g} is stable, limit {self.dt_limit:.4g})")
+        elif status.error == Err.SPEED and stable:
+            # a stable Δt, but a disk crosses 0.1 R_min per step (a driven disk's terminal speed is F0/γ_v):
+            # contacts would be met within too few steps to be resolved
+            why = (f"too fast for dt = {self.dt:g}: contacts would be resolved in too few steps (dt is stable, "
+                   f"limit {self.dt_limit:.4g}, but the speed guard is 0.1 R_min per step; lower dt or drive.F0)")
         else:
             why = f"the run is unstable (dt = {self.dt:g}, stability limit {self.dt_limit:.4g})"
         raise SimulationError(f"step {status.error_step}: {what} at particle id {pid}; {why}")
