@@ -6,8 +6,9 @@ passive disks' rests (Fig. 4).
   (``renders/fig4/msd_F0_*.csv``, seed 1): Δ_s²(m) at m = 1, 10, 100, 1000 and the fitted slopes, with the
   two seeds' spread as the yardstick.
 * **The long run.** F0 = 2 μ_s m_s g for 10⁴ cycles at Δt = 0.004: Δ_s²(m) over time origins after a 100-cycle
-  transient, its local slope, how many origins stand behind each lag, and the first lag from which the slope
-  stays within 1 ± 0.15 (diffusive) up to the lags that have ≥ 1000 origins.
+  transient, its local slope, how many time origins stand behind each lag (overlapping, and independent:
+  ⌊window/m⌋), and the first lag from which the slope stays within 1 ± 0.15 (diffusive) up to the lags that have
+  ≥ 10 independent windows.
 * **Rests against γ_v.** The passive (large) disks feel only Stokes drag in this set-up and the paper gives no
   γ_v: for γ_v = 5, 20, 50 (300 cycles, tracers at every step) the fraction of time a large tracer's speed is
   below 1 % and 10 % of its peak, and the flatness ⟨v⁴⟩/⟨v²⟩² of its speed, at low and high F0.
@@ -25,7 +26,7 @@ REFERENCE = "fig4"  # beside this figure's folder: the Δt = 0.001 curves of `re
 LAGS = (1, 10, 100, 1000)
 WINDOWS = ((1, 10), (10, 100), (100, 300), (300, 1200))
 DIFFUSIVE = 0.15  # |slope − 1| below this counts as diffusive
-MIN_ORIGINS = 1000
+MIN_INDEPENDENT = 10  # lags with fewer independent windows are drawn grey and not used for the verdict
 
 
 def _at(m: np.ndarray, y: np.ndarray, lag: float) -> float:
@@ -76,23 +77,32 @@ class Fig4Long(Figure):
                 "slopes": {f"{lo}-{hi}": fit_slope(r["m"], r["msd"], lo, hi) for lo, hi in WINDOWS}}
         # --- the long run
         for p in self._readable("fig4_long/long"):
-            msd, m_info = msd_table(p, transient=None if self.quick else 100)
-            tables["msd_long"] = msd
+            transient = None if self.quick else 100
+            msd, m_info = msd_table(p, transient=transient)
             m, slope, n_or = msd["m"], msd["slope"], msd["n_origins"]
-            ok = (np.abs(slope - 1) < DIFFUSIVE) & (n_or >= MIN_ORIGINS)
-            trusted = n_or >= MIN_ORIGINS
+            # the origins overlap: a lag m over a window of W cycles has only ⌊W/m⌋ independent ones
+            window = int(m_info["window_cycles"]) if m_info.get("window_cycles") else int(n_or[0] + m[0])
+            msd["n_independent"] = np.floor(window / m).astype(int)
+            tables["msd_long"] = msd
+            ok = (np.abs(slope - 1) < DIFFUSIVE) & (msd["n_independent"] >= MIN_INDEPENDENT)
+            trusted = msd["n_independent"] >= MIN_INDEPENDENT
             # the first lag from which every trusted lag is diffusive
             start = None
             for k in range(m.size):
                 if trusted[k] and np.all(ok[k:][trusted[k:]]):
                     start = float(m[k])
                     break
-            info["long"] = {"cycles": int(read_cycles(p)), "diffusive_from_lag": start,
-                            "largest_lag_with_1000_origins": float(m[trusted].max()) if np.any(trusted) else None,
+            info["long"] = {"cycles": int(read_cycles(p)), "window_cycles": window, "diffusive_from_lag": start,
+                            f"largest_lag_with_{MIN_INDEPENDENT}_independent_windows":
+                                float(m[trusted].max()) if np.any(trusted) else None,
+                            "slope_range_trusted_lags_above_100": [float(np.nanmin(slope[trusted & (m >= 100)])),
+                                                                   float(np.nanmax(slope[trusted & (m >= 100)]))]
+                            if np.any(trusted & (m >= 100)) else None,
                             "slopes": {f"{lo}-{hi}": fit_slope(m, msd["msd"], lo, hi)
                                        for lo, hi in WINDOWS + ((1000, 3000), (3000, 9000))},
-                            "origins_at": {str(int(x)): int(n_or[np.argmin(np.abs(m - x))]) for x in (10, 100, 1000, 3000, 9000)
-                                           if m.size}}
+                            "origins_at": {str(int(x)): {"overlapping": int(n_or[k]), "independent": int(window // m[k])}
+                                           for x in (10, 100, 1000, 3000, 9000) if m.size
+                                           for k in [int(np.argmin(np.abs(m - x)))]}}
         # --- rests against the passive disks' drag
         rest = {k: [] for k in ("F0_over_mu_m_g", "drag_large", "tracer", "below_1pct", "below_10pct", "flatness",
                                 "rms_speed")}
@@ -136,9 +146,9 @@ class Fig4Long(Figure):
             ax[0, 1].set(xlabel="lag m [cycles]", ylabel="Δ_s²(m)  [d²]",
                          title="(b) F0 = 2 μ_s m_s g, 10⁴ cycles; right: slope")
             a2 = ax[0, 1].twinx()
-            few = m["n_origins"] < MIN_ORIGINS
-            a2.semilogx(m["m"][~few], m["slope"][~few], "b.", ms=3, label="slope (≥ 1000 origins)")
-            a2.semilogx(m["m"][few], m["slope"][few], ".", color="0.7", ms=3, label="slope (fewer origins)")
+            few = m["n_independent"] < MIN_INDEPENDENT
+            a2.semilogx(m["m"][~few], m["slope"][~few], "b.", ms=3, label=f"slope (≥ {MIN_INDEPENDENT} independent windows)")
+            a2.semilogx(m["m"][few], m["slope"][few], ".", color="0.7", ms=3, label="slope (fewer)")
             a2.axhline(1, color="b", lw=0.6, ls=":")
             a2.set_ylabel("d ln Δ_s² / d ln m", color="b")
             a2.legend(fontsize=6, loc="lower right")
