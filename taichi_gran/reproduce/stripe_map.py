@@ -111,7 +111,7 @@ def point_key(row: dict) -> tuple:
 
 class StripeMap(Figure):
     name, title = "stripe-map", "Claim 5: the stripe map (viscous system, mu = 1)"
-    panels = (1, 3)
+    panels = (1, 4)
 
     def _runs(self):
         return [p for folder, paths in sorted(self.runs.items()) if folder.startswith("stripe_map") for p in paths]
@@ -176,6 +176,29 @@ class StripeMap(Figure):
             a.legend(fontsize=6)
         if sc is not None:
             fig[0].colorbar(sc, ax=ax[0, 2], label="Q2 (+1 bands ⊥ drive, −1 lanes ∥ drive)")
+        self._draw_plateau(t.get("stripe_map"), ax[0, 3])
+
+    @staticmethod
+    def _draw_plateau(r: dict | None, a) -> None:
+        """(d) claim 4: where the quasi-plateau of A(n) ends, against F0, one line per φ (ω = 2π, γ_v on every
+        disk); a run whose plateau outlasts it is drawn at its length with an open marker (a lower bound)."""
+        from matplotlib import colormaps
+
+        if r is None or "plateau_end" not in r:
+            return
+        sel = (r["drag"] == "gamma_v") & np.isclose(r["f"], 1.0) & np.isfinite(r["plateau_A"])
+        phis = np.unique(r["phi"][sel])
+        for k, ph in enumerate(phis):
+            col = colormaps["viridis"](k / max(len(phis) - 1, 1))
+            s = sel & (r["phi"] == ph)
+            order = np.argsort(r["F0"][s])
+            f0, end, cyc = r["F0"][s][order], r["plateau_end"][s][order], r["cycles"][s][order]
+            ended = np.isfinite(end)
+            a.semilogy(f0[ended], end[ended], "o-", color=col, label=f"φ = {ph:g}")
+            a.semilogy(f0[~ended], cyc[~ended], "^", color=col, mfc="none")
+        a.set(xlabel="F0", ylabel="end of the A(n) plateau [cycles]",
+              title="(d) plateau end (open: not ended in the run)")
+        a.legend(fontsize=6)
 
     def _snapshot_grid(self, rows: list[dict]) -> None:
         """renders/stripe-map/snapshots.png: the last frame of a representative run of each class found (the run
