@@ -74,6 +74,9 @@ STRIPE_MAP_RUNS = [
                                                 "drive.F0": [50, 100, 150, 200], "system.phi": [0.75, 0.775, 0.80]}),
     Runs("stripe_map", "stripe_map/omega_pi", {"drive.omega": [_PI], "drive.F0": [50, 100, 150, 200],
                                                "system.phi": [0.75, 0.775, 0.80]}),
+    # seeds 2 and 3 where the first seed demixes (isotropic domains at F0 >= 100, phi >= 0.75 in the first pass)
+    Runs("stripe_map", "stripe_map/omega_2pi_seeds", {"drive.F0": [100, 150, 200, 250],
+                                                      "system.phi": [0.75, 0.775, 0.80], "system.seed": [2, 3]}),
 ]
 # The φ* scan (REPRODUCTION.md claim 6): F0 = 1.5, 2, 3 μ_s m_s g (μ_s m_s g = 0.5236) over φ = 0.74-0.83, and
 # F0 = 1 μ_s m_s g (the sliding threshold of a lone small disk) at two φ.
