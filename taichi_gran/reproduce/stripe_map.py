@@ -148,6 +148,9 @@ class StripeMap(Figure):
                 "stripes_found": [dict(drag=d, F0=f, omega=w, phi=ph) for d, f, w, ph, c in
                                   zip(pt["drag"], pt["F0"], pt["omega"], pt["phi"], pt["class"]) if c == "bands"],
                 "unfinished_runs": int(sum(1 for r in rows if r["cycles"] < r["target"]))}
+        info["plateau"] = {f"F0={r['F0']:g},phi={r['phi']:g},seed={r['seed']}": {
+            "level": r["plateau_A"], "end": r["plateau_end"], "cycles": r["cycles"], "A_end": r["A_end"]}
+            for r in rows if r["drag"] == "gamma_v" and math.isclose(r["f"], 1.0)}
         self._snapshot_grid(rows)
         return {"stripe_map": cols, "points": {k: np.asarray(v) for k, v in pt.items()}}, info
 
