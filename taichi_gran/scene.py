@@ -257,6 +257,7 @@ def resolve(raw: dict, source: str = "scene") -> dict:
                       f"(it names the run file)")
     for sec, schema in SECTIONS.items():
         out[sec] = _resolve_section(sec, raw.get(sec), schema, errors)
+    _refuse_system_with_file(raw, out, errors)
 
     species_raw = raw.get("species", DEFAULT_SPECIES)
     species = []
@@ -277,6 +278,22 @@ def resolve(raw: dict, source: str = "scene") -> dict:
     if errors:
         raise SceneError(f"{source}: invalid scene:\n  " + "\n  ".join(errors))
     return out
+
+
+def _refuse_system_with_file(raw: dict, out: dict, errors: list[str]) -> None:
+    """A state read from a file (initial.source hdf5 or lammps) brings its own N, box and particles, and
+    nothing in a run from it is random: every ``system`` key would be ignored, so one given is refused
+    (a sweep over system.phi of such a scene would make identical runs). A key equal to its default is
+    accepted: the resolved scene a run file stores holds every default, and is read back as a scene."""
+    source = out["initial"].get("source")
+    given = raw.get("system")
+    if source not in ("hdf5", "lammps") or not isinstance(given, dict):
+        return
+    for name, value in given.items():
+        if name in SYSTEM and value != SYSTEM[name].default:
+            errors.append(f"system.{name} = {value!r}: not used when initial.source is '{source}' (the initial "
+                          f"file, initial.path, sets N, the box and every particle; nothing in the run is "
+                          f"random); remove system.{name}")
 
 
 def radius_range(species: dict) -> tuple[float, float]:
@@ -340,7 +357,18 @@ def _cross_checks(s: dict, errors: list[str]) -> None:
     _check_masses(s, errors)
     if s["initial"]["source"] == "packing" and not errors:
         _check_counts(s, errors)
+        _check_tracers(s, errors)
         _check_size(s, errors)
+
+
+def _check_tracers(s: dict, errors: list[str]) -> None:
+    """A packing has ids 0..n-1: a tracer id beyond is refused with the scene (a sweep before any run
+    starts); a file's N is known when the run reads it (Simulation refuses the ids then)."""
+    n, tracers = s["system"]["n"], s["output"]["tracers"]
+    bad = [t for t in tracers if t >= n]
+    if bad:
+        errors.append(f"output.tracers = {tracers}: ids {bad} do not exist; allowed are ids 0..{n - 1} "
+                      f"(system.n = {n})")
 
 
 def _check_masses(s: dict, errors: list[str]) -> None:
@@ -597,7 +625,10 @@ def scene_keys_markdown() -> str:
              "lengths in d (the small-disk diameter), times in T, masses in rho d^3.", "",
              "Top level: `name` (a string; default: the scene file's name), the sections below, `species` (a list of "
              "the species mappings; default: the paper's small driven and large disks) and `plate` (only with a "
-             "species that has `plate: true`).", ""]
+             "species that has `plate: true`).", "",
+             "The `system` keys describe a packing (`initial.source: packing`): with `initial.source: hdf5` or "
+             "`lammps` the initial file sets N, the box and every particle, and a `system` key given with a "
+             "value other than its default is refused. `output.tracers` are ids 0..N-1.", ""]
     sections = dict(SECTIONS)
     sections["species"] = SPECIES
     sections["plate"] = PLATE

@@ -144,14 +144,16 @@ def scene_factory(taichi_options):
     from taichi_gran import Scene
 
     def make(box=(10.0, 10.0), species=None, **sections):
-        data = {"system": {"box": list(box)}, "initial": {"source": "hdf5", "path": "unused.h5"},
+        data = {"initial": {"source": "hdf5", "path": "unused.h5"},
                 "species": species or [{"name": "small", "radius": 0.5, "driven": True, "drag": 0.0},
                                        {"name": "large", "radius": 0.7, "drag": 0.0}],
                 "drive": {"F0": 0.0}, **taichi_options.sections}
         for k, v in sections.items():
             data.setdefault(k, {})
             data[k].update(v)
-        return Scene.from_dict(data)
+        scene = Scene.from_dict(data)
+        scene.box = tuple(float(b) for b in box)  # the hand-built state's box (a file source has no system.box)
+        return scene
 
     return make
 
@@ -172,7 +174,7 @@ def sim_factory():
         density = np.array([scene["species"][k]["density"] for k in sp])
         w = np.zeros(n) if w is None else np.asarray(w, float)
         image = np.zeros((n, 2), int) if image is None else np.asarray(image)
-        box = tuple(scene["system"]["box"])
+        box = scene.box  # (scene_factory's)
         cutoff = 2 * radius.max() + scene["integration"]["skin"]
         dtype = np.float32 if scene["integration"]["precision"] == "float32" else np.float64
         if sort:
@@ -227,7 +229,6 @@ def run_file_factory():
         tracer_ids = [] if tracers is None else [int(i) for i in tracers["id"]]
         scene = Scene.from_dict({
             "name": "synthetic",
-            "system": {"n": n, "box": [float(b) for b in box]},
             "species": [{"name": name, "driven": bool(d),
                          "radius": float(radius[species == k][0]) if np.any(species == k) else 0.5}
                         for k, (name, d) in enumerate(zip(species_names, driven))],
