@@ -198,6 +198,10 @@ def expand_grid(base: Scene, settings: dict[str, list], seeds: int = 1) -> list[
         try:
             point = Scene(copy.deepcopy(data), source=f"sweep point {desc or base_name}")
         except SceneError as e:
+            problems = str(e).split("\n")[1:]  # (resolve's message: a heading, then one problem a line)
+            if len(problems) == 1:  # one line: the point, the problem, where it came from
+                raise SceneError(f"sweep point {desc or base_name}: {problems[0].strip()} (from the --set "
+                                 f"values of {', '.join(keys)})") from None
             raise SceneError(f"{e}\n(from the sweep settings {', '.join(keys)}; fix the --set values)") from None
         seed0 = point["system"]["seed"]
         for s in range(seeds):
