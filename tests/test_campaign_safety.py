@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from taichi_gran import Scene, Simulation
+from taichi_gran import Scene, SceneError, Simulation
 from taichi_gran.cli import main
 from taichi_gran.runfile import RunFileError, RunLockedError, RunWriter, WriterLock, holder, lock_path
 
@@ -267,7 +267,8 @@ def test_run_never_writes_over_its_initial_state(small_run, tmp_path, capsys):
     start = tmp_path / "start.h5"
     start.write_bytes(small_run.read_bytes())
     before = start.read_bytes()
-    scene = {**FAST, "name": "start", "initial": {"source": "hdf5", "path": str(start)}}
+    scene = {**{k: v for k, v in FAST.items() if k != "system"}, "name": "start",
+             "initial": {"source": "hdf5", "path": str(start)}}
     assert main(["run", _scene_file(tmp_path, scene), "--out", str(tmp_path), "--overwrite", "--quiet"]) == 2
     assert "is the input" in capsys.readouterr().err and start.read_bytes() == before
 
@@ -544,3 +545,49 @@ def test_a_resume_refuses_a_file_another_process_continued_since_its_checkpoint_
     third = Simulation.from_checkpoint(path)
     third.run(steps=third.steps_left(5), out=path, append=True)
     assert len(frame_steps(path)) == 6
+
+
+# ------------------------------------------------------------------ 8. leftovers: file sources, tracer ids, temp files
+@pytest.mark.parametrize("source", ["hdf5", "lammps"])
+@pytest.mark.parametrize("key, value", [("n", 60), ("phi", 0.75), ("box", [10.0, 10.0]), ("aspect", 2.0),
+                                        ("seed", 7)])
+def test_system_keys_are_refused_with_a_file_source(source, key, value):
+    with pytest.raises(SceneError) as exc:
+        Scene.from_dict({"system": {key: value}, "initial": {"source": source, "path": "start.h5"}})
+    msg = str(exc.value)
+    assert f"system.{key} = {value!r}: not used when initial.source is '{source}'" in msg
+    assert "sets N, the box and every particle" in msg
+    # a key at its default (as every stored, resolved scene has them) is no claim: accepted
+    resolved = Scene.from_dict({"initial": {"source": source, "path": "start.h5"}}).data
+    assert Scene.from_dict(resolved).data == resolved
+    Scene.from_dict({"system": {key: value}})  # with a packing they are the system
+
+
+def test_a_sweep_over_tracer_ids_beyond_n_is_refused_before_any_run(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", _scene_file(tmp_path), "--set", "output.tracers=[999]", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "output.tracers = [999]: ids [999] do not exist; allowed are ids 0..59 (system.n = 60)" in err
+    assert not out.exists()  # nothing started
+
+
+def test_the_next_run_removes_the_temp_files_of_a_killed_overwrite_run(small_run, tmp_path):
+    run = tmp_path / "fast.h5"
+    run.write_bytes(small_run.read_bytes())
+    dead = [tmp_path / ".fast.h5.new-999999999", tmp_path / ".fast.h5.new-999999999.reserve"]
+    other = [tmp_path / ".other.h5.new-12", tmp_path / ".fast.h5.new-notes"]  # not a temp file of this run
+    for p in dead + other:
+        p.write_bytes(b"left by a killed run")
+    # while another writer holds the run's lock, its temp files may be in use: they stay
+    lock = WriterLock(run)
+    lock.acquire()
+    try:
+        with pytest.raises(RunLockedError):
+            Simulation(Scene.from_dict(FAST)).run(cycles=1, out=run, overwrite=True)
+        assert all(p.exists() for p in dead)
+    finally:
+        lock.release()
+    Simulation(Scene.from_dict(FAST)).run(cycles=1, out=run, overwrite=True)
+    assert not any(p.exists() for p in dead) and all(p.exists() for p in other)
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".fast.h5")) == [".fast.h5.new-notes"]

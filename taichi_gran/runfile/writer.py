@@ -24,9 +24,12 @@ from __future__ import annotations
 
 import contextlib
 import getpass
+import glob
 import json
+import logging
 import math
 import os
+import re
 import resource
 import shutil
 from pathlib import Path
@@ -55,6 +58,8 @@ RESERVE_BYTES = 256 * 1024
 #: the HDF5 bookkeeping (chunk index, object headers) a frame may add, on top of its raw data
 FRAME_OVERHEAD = 4096
 
+
+log = logging.getLogger(__name__)
 
 def free_bytes(directory) -> int:
     """Free bytes on the file system holding ``directory`` (what a non-root writer may use)."""
@@ -185,6 +190,28 @@ def run_file_path(scene, out_dir=None) -> Path:
     return Path(out_dir if out_dir else "runs") / name
 
 
+def remove_stale_new_files(path: Path) -> list[Path]:
+    """Delete the ``.<name>.new-<pid>`` files (and their reserve files) that an ``--overwrite`` run of
+    ``path`` left when it was killed before its first checkpoint; call it holding the run's lock.
+
+    Every writer of ``path``, the one of such a file too, holds the run's lock until it closes: so while
+    we hold it no living process writes any of them, whatever their pid (and on whichever host). What
+    such a file holds is a run stopped before its first checkpoint after step 0: nothing to resume.
+    """
+    removed = []
+    mine = re.compile(rf"\.{re.escape(path.name)}\.new-[0-9]+(\.reserve)?")  # (and its reserve file)
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.new-*"):
+        if mine.fullmatch(tmp.name):
+            try:
+                tmp.unlink()
+            except OSError as e:  # (best effort: the new run does not need it gone)
+                log.warning("%s: cannot remove this left-over of a killed --overwrite run: %s", tmp, e.strerror)
+                continue
+            log.info("%s: removed, left by a killed --overwrite run of %s", tmp, path.name)
+            removed.append(tmp)
+    return removed
+
+
 class RunWriter:
     """Writes one run file.
 
@@ -239,6 +266,7 @@ class RunWriter:
                                     f"{failure_cause(e)}") from None
         self._lock.acquire()  # one writer per run file, whatever HDF5's own locking does (runfile.lock)
         try:
+            remove_stale_new_files(self.path)
             if append:
                 self._open_append(state)
             else:
@@ -255,7 +283,6 @@ class RunWriter:
         if self.path.exists():  # --overwrite: the old file stays until the new run has a checkpoint
             self._replaces = self.path
             self._file = self.path.with_name(f".{self.path.name}.new-{os.getpid()}")
-            self._file.unlink(missing_ok=True)  # left by a dead process of the same pid; we hold the lock
         self._check_room("the first frame and checkpoint", self._frame_bytes + self._checkpoint_bytes)
         try:
             # "x": fails if it exists, never truncates; without HDF5's lock, which would keep every reader out
