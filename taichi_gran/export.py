@@ -15,12 +15,15 @@ itself (and OVITO) reads LAMMPS data files; none of them reads our HDF5 run file
   the frame index as the time.
 * ``lammps-data`` — one frame as a 2D ``atom_style sphere`` data file written by
   :func:`taichi_gran.lammps_io.write_data` (LAMMPS ``read_data`` accepts it, with
-  ``dimension 2``): species → types 1..S, diameters, densities, wrapped positions in
-  [0, L) with image flags, and a Velocities section (v, ω_z) when the run stores both.
+  ``dimension 2``): species → types 1..S, named in an ``Atom Type Labels`` section, diameters
+  and densities (LAMMPS's per-atom masses; no ``Masses`` section, which LAMMPS refuses for
+  atom_style sphere), wrapped positions in [0, L) with image flags, and a Velocities section
+  (v, ω_z) when the run stores both.
 * ``lammps-dump`` — a LAMMPS text dump (``dump custom`` layout), one block per frame:
   ``ITEM: TIMESTEP``, ``ITEM: NUMBER OF ATOMS``, ``ITEM: BOX BOUNDS pp pp pp`` (the box
   [0, L_x) × [0, L_y), z in [-0.5, 0.5)), then ``ITEM: ATOMS id type x y z [vx vy vz]
-  radius ix iy iz mass [omegaz]`` with wrapped positions.
+  radius ix iy iz mass [omegaz]`` with wrapped positions (MDAnalysis takes the per-disk masses
+  from the ``mass`` column). What MDAnalysis reads of each format, and the 2D box: ``docs/other-tools.md``.
 * ``xyz`` — extended XYZ, one block per frame: the count, a comment line with
   ``Lattice=`` (the box), ``Properties=species:S:1:pos:R:3:radius:R:1``, ``pbc="T T F"``,
   ``Time=`` and ``Step=``; species names and wrapped positions in [0, L), z = 0.
@@ -49,7 +52,7 @@ import numpy as np
 
 from .errors import ExportError, RenderError, RunFileError
 from .lammps_io import format_float as _fmt
-from .lammps_io import write_data
+from .lammps_io import is_type_label, write_data
 from .runfile import FRAME_FIELDS, Frame, RunFile
 
 __all__ = ["FORMATS", "ExportError", "Frame", "RunFrames", "wrap", "export_run"]
@@ -172,10 +175,15 @@ def _write_lammps_data(run: RunFrames, frames: Sequence[int], out: Path) -> None
     # a Velocities line holds v and ω together: without either one, leave the section out
     has_velocity = fr.velocity is not None and fr.angular_velocity is not None
     types_text = ", ".join(f"{k + 1} = {name}" for k, name in enumerate(run.species_names))
+    labels = list(run.species_names)
+    if not all(map(is_type_label, labels)):  # LAMMPS would refuse them: numbers only
+        log.warning("%s: species names %s are not LAMMPS type labels (a word, no leading digit): the data "
+                    "file has no Atom Type Labels section", run.path, labels)
+        labels = None
     write_data(out, wrapped, run.radius, (0.0, 0.0), run.box, types=run.species + 1, density=run.density,
                image=image, v=fr.velocity if has_velocity else None,
                omega=fr.angular_velocity if has_velocity else None, n_types=len(run.species_names),
-               z_bounds=LAMMPS_Z_BOUNDS,
+               z_bounds=LAMMPS_Z_BOUNDS, type_labels=labels,
                title=f"{run.name} frame {fr.index}, step {fr.step}, time {fr.time!r} "
                      f"(taichi_gran export; types {types_text})")
 

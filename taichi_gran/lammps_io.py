@@ -36,11 +36,19 @@ from .packing import packing_fraction
 __all__ = ["LammpsData", "LammpsDataError", "read_data", "write_data"]
 
 # Sections that write_data may add and that carry nothing we need.
-_SKIPPED_SECTIONS = ("Pair Coeffs", "PairIJ Coeffs")
+_SKIPPED_SECTIONS = ("Pair Coeffs", "PairIJ Coeffs", "Atom Type Labels")
 _KNOWN_SECTIONS = ("Atoms", "Velocities", "Masses") + _SKIPPED_SECTIONS + (
     "Bonds", "Angles", "Dihedrals", "Impropers", "Ellipsoids", "Lines", "Triangles",
     "Bodies", "Bond Coeffs", "Angle Coeffs", "Dihedral Coeffs", "Improper Coeffs",
 )
+#: a LAMMPS type label: no leading digit, no whitespace, '#' or '*' (read_data, labelmap)
+_TYPE_LABEL = re.compile(r"[^\s#*0-9][^\s#*]*")
+
+
+def is_type_label(name: str) -> bool:
+    """Whether LAMMPS takes ``name`` as an atom type label."""
+    return bool(_TYPE_LABEL.fullmatch(name))
+
 _HEADER_COUNT_KEYWORDS = ("atoms", "atom types")
 _HEADER_ZERO_OK = ("bonds", "angles", "dihedrals", "impropers", "bond types", "angle types",
                    "dihedral types", "improper types", "ellipsoids", "lines", "triangles",
@@ -410,7 +418,7 @@ def write_data(path: str | os.PathLike, x: ArrayLike | LammpsData, radius: Array
                types: ArrayLike | None = None, density: ArrayLike = 1.0, image: ArrayLike | None = None,
                v: ArrayLike | None = None, omega: ArrayLike | None = None, ids: ArrayLike | None = None,
                n_types: int | None = None, z_bounds: Sequence[float] = (-0.5, 0.5),
-               title: str | None = None) -> None:
+               title: str | None = None, type_labels: Sequence[str] | None = None) -> None:
     """Write a 2D ``atom_style sphere`` LAMMPS data file (readable by LAMMPS ``read_data``).
 
     Either pass a :class:`LammpsData` as ``x`` (all other arguments are then taken from
@@ -433,6 +441,11 @@ def write_data(path: str | os.PathLike, x: ArrayLike | LammpsData, radius: Array
         n_types: number of atom types for the header (default max(types)).
         z_bounds: (zlo, zhi) of the z extent; must contain 0.
         title: first line of the file (default: the LammpsData's title, or a generic one).
+        type_labels: a name for each type 1..n_types, written as the ``Atom Type Labels`` section
+            (LAMMPS >= 2022 reads it as its labelmap); each a word not starting with a digit.
+
+    No ``Masses`` section: atom_style sphere has per-atom masses, from the diameter and density
+    columns, and LAMMPS refuses per-type masses for it ("Cannot set per-type atom mass").
     """
     if isinstance(x, LammpsData):
         d = x
@@ -478,6 +491,11 @@ def write_data(path: str | os.PathLike, x: ArrayLike | LammpsData, radius: Array
     zlo, zhi = (float(z) for z in z_bounds)
     if not zlo <= 0.0 < zhi:
         raise ValueError(f"z_bounds must contain 0, got {z_bounds}")
+    labels = [] if type_labels is None else [str(t) for t in type_labels]
+    if labels and (len(labels) != n_types or len(set(labels)) != n_types
+                   or not all(map(is_type_label, labels))):
+        raise ValueError(f"type_labels = {labels}: need {n_types} different words, none starting with a digit "
+                         f"or holding '#', '*' or spaces (LAMMPS type labels)")
     write_vel = v is not None or omega is not None
     v = per_atom(v, np.float64, (n, 2), 0.0)
     omega = per_atom(omega, np.float64, (n,), 0.0)
@@ -485,7 +503,10 @@ def write_data(path: str | os.PathLike, x: ArrayLike | LammpsData, radius: Array
     out = [title.replace("\n", " "), "", f"{n} atoms", f"{n_types} atom types", "",
            f"{_fmt(box_lo[0])} {_fmt(box_hi[0])} xlo xhi",
            f"{_fmt(box_lo[1])} {_fmt(box_hi[1])} ylo yhi",
-           f"{_fmt(zlo)} {_fmt(zhi)} zlo zhi", "", "Atoms # sphere", ""]
+           f"{_fmt(zlo)} {_fmt(zhi)} zlo zhi", ""]
+    if labels:  # (before any section that could use them, as LAMMPS wants)
+        out += ["Atom Type Labels", ""] + [f"{k} {t}" for k, t in enumerate(labels, 1)] + [""]
+    out += ["Atoms # sphere", ""]
     for k in range(n):
         px, ix = _remap(float(x[k, 0]), box_lo[0], box_hi[0], int(image[k, 0]))
         py, iy = _remap(float(x[k, 1]), box_lo[1], box_hi[1], int(image[k, 1]))

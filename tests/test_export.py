@@ -1,5 +1,6 @@
 """taichi_gran.export: run files to GSD, LAMMPS data, LAMMPS dump and XYZ, read back."""
 import shutil
+import sys
 
 import h5py
 import numpy as np
@@ -228,18 +229,110 @@ def test_gsd_opens_in_mdanalysis(run_file, tmp_path):
     assert u.atoms.n_atoms == 60 and len(u.trajectory) == 4
 
 
+def lammps_or_skip():
+    """A LAMMPS instance from the optional lammps module, or a skip that says why there is none: not
+    installed, or installed but broken (its import raises something else than ImportError, e.g. a
+    missing libmpi, or ``lammps.lammps()`` fails) -- a broken optional install is not a failure of ours."""
+    try:
+        import lammps
+    except ImportError as e:
+        pytest.skip(f"the optional lammps module is not installed ({e})")
+    except Exception as e:
+        pytest.skip(f"the lammps module is installed but broken: importing it raises {type(e).__name__}: {e}")
+    try:
+        return lammps.lammps(cmdargs=["-log", "none", "-screen", "none"])
+    except (Exception, SystemExit) as e:
+        pytest.skip(f"the lammps module is installed but broken: lammps.lammps() raises {type(e).__name__}: {e}")
+
+
 @pytest.mark.lammps
 def test_lammps_read_data_accepts_the_export(run_file, tmp_path):
-    """LAMMPS itself reads the data file (where the lammps module is installed)."""
-    lammps = pytest.importorskip("lammps")
+    """LAMMPS itself reads the data file, type labels included (where the lammps module works)."""
     out, _ = export_run(run_file[1], "lammps-data", tmp_path / "t.data")
-    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none"])
+    lmp = lammps_or_skip()
     try:
         for cmd in ("dimension 2", "atom_style sphere", "boundary p p p", f"read_data {out}"):
             lmp.command(cmd)
         assert lmp.get_natoms() == 60
     finally:
         lmp.close()
+
+
+@pytest.mark.parametrize("module_text, words", [
+    ("raise RuntimeError('liblammps.so: undefined symbol')", "importing it raises RuntimeError"),
+    ("def lammps(**kw):\n    raise OSError('libmpi.so.12: cannot open shared object file')",
+     "lammps.lammps() raises OSError"),
+])
+def test_a_broken_lammps_install_skips_with_a_reason(tmp_path, monkeypatch, module_text, words):
+    (tmp_path / "lammps.py").write_text(module_text + "\n")
+    monkeypatch.delitem(sys.modules, "lammps", raising=False)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(pytest.skip.Exception) as exc:
+        lammps_or_skip()
+    assert "installed but broken" in str(exc.value) and words in str(exc.value)
+
+
+def test_lammps_exports_carry_type_labels_and_per_atom_masses(run_file, tmp_path):
+    """The data file has LAMMPS's ``Atom Type Labels`` section (after the header: the section
+    keyword, a blank line, one ``type label`` line per type) and no ``Masses`` section (atom_style
+    sphere has per-atom masses: LAMMPS refuses per-type ones), its diameter and density columns give
+    each disk's mass; the dump has each disk's mass in its ``mass`` column."""
+    ref = stored(run_file[0])
+    mass = 4 * np.pi / 3 * ref["radius"] ** 3 * ref["density"]
+    out, _ = export_run(run_file[0], "lammps-data", tmp_path / "t.data")
+    text = out.read_text()
+    assert "zlo zhi\n\nAtom Type Labels\n\n1 small\n2 large\n\nAtoms # sphere\n" in text
+    assert "Masses" not in text
+    atoms = text.split("Atoms # sphere\n\n")[1].split("\n\n")[0].splitlines()
+    cols = np.array([[float(v) for v in line.split()[:4]] for line in atoms])
+    np.testing.assert_array_equal(cols[:, 1], ref["species"] + 1)
+    np.testing.assert_allclose(np.pi / 6 * cols[:, 2] ** 3 * cols[:, 3], mass, rtol=1e-15)
+    assert read_data(out).n == 60  # our reader takes the labels section too
+    dump, _ = export_run(run_file[0], "lammps-dump", tmp_path / "t.dump")
+    lines = dump.read_text().splitlines()
+    columns = lines[8].split()[2:]
+    rows = np.array([line.split() for line in lines[9:69]], dtype=float)
+    np.testing.assert_allclose(rows[:, columns.index("mass")], mass, rtol=1e-15)
+
+
+def test_mdanalysis_reads_the_exports_types_and_masses(run_file, tmp_path):
+    """MDAnalysis: the GSD gives species names and per-disk masses, the dump per-disk masses (its types
+    are the numbers 1..S), the data file the disks (MDAnalysis reads no type labels from a data file)."""
+    try:
+        import MDAnalysis as mda
+    except ImportError:
+        pytest.skip("MDAnalysis is not installed (pip install MDAnalysis to run this check)")
+    ref = stored(run_file[0])
+    mass = 4 * np.pi / 3 * ref["radius"] ** 3 * ref["density"]
+    names = np.array(ref["names"])[ref["species"]]
+    u = mda.Universe(str(export_run(run_file[0], "gsd", tmp_path / "t.gsd")[0]))
+    assert list(u.atoms.types) == list(names)
+    np.testing.assert_allclose(u.atoms.masses, mass, rtol=1e-6)  # (GSD stores float32)
+    with pytest.warns(UserWarning):  # "Guessed all ..." of fields a dump has not
+        u = mda.Universe(str(export_run(run_file[0], "lammps-dump", tmp_path / "t.dump")[0]), format="LAMMPSDUMP")
+    np.testing.assert_allclose(u.atoms.masses, mass, rtol=1e-15)
+    assert list(u.atoms.types) == [str(t) for t in ref["species"] + 1]
+    data = export_run(run_file[0], "lammps-data", tmp_path / "t.data")[0]
+    u = mda.Universe(str(data), atom_style="id type diameter density x y z")
+    assert u.atoms.n_atoms == 60 and list(u.atoms.types) == [str(t) for t in ref["species"] + 1]
+
+
+def test_mdanalysis_rdf_of_the_2d_gsd_needs_the_2d_normalisation(run_file, tmp_path):
+    """docs/other-tools.md: with the GSD's L_z = 0, InterRDF counts the pairs but its g(r) is 0 in every
+    bin; its counts normalised by the 2D shells are the g(r)."""
+    try:
+        import MDAnalysis as mda
+        from MDAnalysis.analysis.rdf import InterRDF
+    except ImportError:
+        pytest.skip("MDAnalysis is not installed (pip install MDAnalysis to run this check)")
+    u = mda.Universe(str(export_run(run_file[0], "gsd", tmp_path / "t.gsd")[0]))
+    n, (lx, ly, lz) = u.atoms.n_atoms, u.dimensions[:3]
+    assert lz == 0
+    r = InterRDF(u.atoms, u.atoms, nbins=30, range=(0.5, 0.45 * min(lx, ly)), exclusion_block=(1, 1)).run()
+    assert r.results.count.sum() > 0 and not np.any(r.results.rdf)
+    e = r.results.edges
+    g = r.results.count / len(u.trajectory) / (n * (n - 1) / (lx * ly) * np.pi * (e[1:] ** 2 - e[:-1] ** 2))
+    assert 0.8 < g[-10:].mean() < 1.2  # -> 1 at large r, as a 2D g(r) does
 
 
 def test_positions_only_runs_export_without_velocities(tmp_path, caplog):
