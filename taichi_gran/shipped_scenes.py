@@ -24,7 +24,7 @@ from .scene import SceneError
 if TYPE_CHECKING:  # importlib.resources.abc from Python 3.11 on, importlib.abc before
     from importlib.resources.abc import Traversable
 
-__all__ = ["PACKAGE", "shipped_scenes", "describe", "resolve_scene_path", "copy_scene"]
+__all__ = ["PACKAGE", "shipped_scenes", "describe", "resolve_scene_path", "shipped_scene_path", "copy_scene"]
 
 #: The package whose data files are the shipped scenes.
 PACKAGE = "taichi_gran.scenes"
@@ -94,7 +94,21 @@ def resolve_scene_path(arg: str | Path) -> Path:
         return local
     if path.exists() and _stem(str(arg)) not in shipped_scenes():
         return path  # a folder, say: reading it gives the error that names it
-    resource = _lookup(str(arg))
+    return shipped_scene_path(str(arg))
+
+
+def shipped_scene_path(name: str) -> Path:
+    """The installed file of the shipped scene ``name`` (``.yaml`` optional), never a file of that name
+    in the working folder (what ``reproduce`` runs; :func:`resolve_scene_path` for a command line).
+
+    Returns:
+        Path: the file (extracted to a temporary file that lives until the process exits if the
+        package is not on a file system).
+
+    Raises:
+        SceneError: no shipped scene of that name (the message lists them).
+    """
+    resource = _lookup(name)
     if isinstance(resource, Path):
         return resource
     return _extracted.enter_context(resources.as_file(resource))

@@ -8,3 +8,19 @@ import taichi_gran
 def test_the_storage_alias_of_runfile_is_gone():
     # (looked up in the package itself: an editable install of another checkout could still supply it)
     assert importlib.machinery.PathFinder.find_spec("taichi_gran.storage", taichi_gran.__path__) is None
+
+
+def test_one_resolver_of_shipped_scenes(tmp_path, monkeypatch):
+    from taichi_gran import shipped_scenes
+    from taichi_gran.reproduce import runs
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "quickstart.yaml").write_text("name: not_the_shipped_one\n")
+    shipped = shipped_scenes.shipped_scene_path("quickstart")
+    assert shipped != tmp_path / "quickstart.yaml" and runs.shipped_scene("quickstart")["name"] == "quickstart"
+    assert shipped_scenes.resolve_scene_path("quickstart").resolve() == tmp_path / "quickstart.yaml"  # (the copy)
+    calls = []
+    monkeypatch.setattr(shipped_scenes, "shipped_scene_path", lambda name: calls.append(name) or shipped)
+    runs.shipped_scene("anything")
+    shipped_scenes.resolve_scene_path("anything_else")
+    assert calls == ["anything", "anything_else"]  # both go through the one function

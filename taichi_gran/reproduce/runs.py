@@ -112,15 +112,9 @@ FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig1
 
 def shipped_scene(name: str) -> Scene:
     """A scene shipped with the package, by file stem (never a file of the same name in the working folder)."""
-    from importlib import resources
+    from ..shipped_scenes import shipped_scene_path
 
-    from ..shipped_scenes import shipped_scenes
-
-    scenes = shipped_scenes()
-    if name not in scenes:
-        raise SceneError(f"scene {name!r}: not shipped with this installation (reinstall the package)")
-    with resources.as_file(scenes[name]) as p:
-        return Scene.from_yaml(p)
+    return Scene.from_yaml(shipped_scene_path(name))
 
 
 def quick_scene(scene: Scene) -> Scene:
