@@ -24,3 +24,24 @@ def test_one_resolver_of_shipped_scenes(tmp_path, monkeypatch):
     runs.shipped_scene("anything")
     shipped_scenes.resolve_scene_path("anything_else")
     assert calls == ["anything", "anything_else"]  # both go through the one function
+
+
+def test_one_log_spaced_picker_with_the_old_values():
+    import math
+
+    import numpy as np
+
+    from taichi_gran import log_spacing
+    from taichi_gran.analysis import pipeline
+    from taichi_gran.reproduce import tables
+
+    for n in (1, 2, 5, 11, 12, 100, 1001, 123457):
+        old_table = (np.arange(n) if n <= 11 else np.unique(np.concatenate([
+            np.arange(11), np.round(np.logspace(1, math.log10(n - 1), int(20 * math.log10(n - 1)))).astype(int),
+            [n - 1]])))
+        np.testing.assert_array_equal(tables.log_indices(n), old_table)
+        for count in (1, 8, 40):
+            old = np.unique(np.round(np.geomspace(1, n, num=min(count, n))).astype(int) - 1)
+            assert pipeline._log_frames(n, count) == old.tolist()
+    assert tables.log_indices is log_spacing.log_indices
+    assert pipeline.log_spaced is log_spacing.log_spaced

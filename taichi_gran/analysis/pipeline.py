@@ -13,6 +13,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import AnalysisError, RunFileError, RunWriteError
+from ..log_spacing import log_spaced
 from ..packing import packing_fraction
 from ..runfile import RunFile, decoded, free_bytes, open_run
 from ..runfile.writer import LIMIT_MARGIN, file_size_limit
@@ -61,8 +62,7 @@ def _log_frames(n: int, count: int) -> list[int]:
     """``count`` frame indices log-spaced over 0..n−1 (fewer where they coincide)."""
     if n <= 0 or count <= 0:
         return []
-    g = np.unique(np.round(np.geomspace(1, n, num=min(count, n))).astype(int) - 1)
-    return [int(i) for i in g]
+    return [int(i) - 1 for i in log_spaced(1, n, min(count, n))]
 
 
 def _structure_factors(run: RunFile, idx: np.ndarray, cyc: np.ndarray, sq_idx: list, k_max: int,

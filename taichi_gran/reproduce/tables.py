@@ -7,11 +7,12 @@ figure drawn after the analysis.
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..log_spacing import log_indices  # noqa: F401 (the tables' rows; reproduce exports it)
 
 
 def write_table(path: Path, columns: dict[str, Any]) -> Path:
@@ -54,17 +55,6 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
         except ValueError:
             out[name] = np.array(vals)
     return out
-
-
-def log_indices(n: int, per_decade: int = 20) -> np.ndarray:
-    """Indices 0..n−1: all up to 10, then ~``per_decade`` per decade (log-spaced values for the CSVs)."""
-    if n <= 0:
-        return np.zeros(0, int)
-    dense = np.arange(min(n, 11))
-    if n <= 11:
-        return dense
-    logs = np.unique(np.round(np.logspace(1, math.log10(n - 1), int(per_decade * math.log10(n - 1)))).astype(int))
-    return np.unique(np.concatenate([dense, logs, [n - 1]]))
 
 
 def local_slope(x: np.ndarray, y: np.ndarray) -> np.ndarray:
