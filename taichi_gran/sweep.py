@@ -543,6 +543,33 @@ class _Progress:
                  running, unfinished - running, eta)
 
 
+def local_client(n_workers: int):
+    """A Dask client of a new local cluster of ``n_workers`` worker processes, one thread each (each
+    worker has its own Taichi runtime and GIL), whose workers note SIGINT/SIGTERM/SIGHUP instead of
+    dying with a traceback (:class:`~taichi_gran.sweep_stop.NoteSignals`: the driver stops the points).
+    The sweep's and ``reproduce``'s cluster; :func:`close_client` closes it."""
+    from distributed import Client, LocalCluster
+
+    from .sweep_stop import NoteSignals
+
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        client = Client(cluster)
+        client.register_plugin(NoteSignals(), name=NoteSignals.name)
+    except BaseException:
+        cluster.close()
+        raise
+    return client
+
+
+def close_client(client) -> None:
+    """Close a client and the local cluster :func:`local_client` made for it (if any)."""
+    cluster = client.cluster
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
 def _submit_all(tasks, summaries, flush, callback, client, scheduler, n_workers) -> None:
     """Submit the tasks, fill ``summaries`` as they finish, and close what was opened here.
 
@@ -552,27 +579,19 @@ def _submit_all(tasks, summaries, flush, callback, client, scheduler, n_workers)
     ``sweep.json`` and raises :class:`~taichi_gran.run_control.SweepInterrupted`. A second
     Ctrl-C stops at once (the points keep their last checkpoints).
     """
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     from .run_control import StopSignals, SweepInterrupted
-    from .sweep_stop import NoteSignals
 
     out = Path(tasks[0]["path"]).parent
     stop_file = out / f".sweep-stop-{os.getpid()}-{time.time_ns()}"
     for task in tasks:
         task["stop_file"] = str(stop_file)
-    cluster = own_client = None
+    own_client = None
     try:
         with StopSignals() as signals:
             if client is None:
-                if scheduler is None:
-                    # processes, not threads: each worker has its own Taichi runtime (and GIL)
-                    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=None)
-                    own_client = Client(cluster)
-                    own_client.register_plugin(NoteSignals(), name=NoteSignals.name)
-                else:
-                    own_client = Client(scheduler)
+                own_client = local_client(n_workers) if scheduler is None else Client(scheduler)
                 client = own_client
             futures = {}
             for task in tasks:
@@ -612,9 +631,7 @@ def _submit_all(tasks, summaries, flush, callback, client, scheduler, n_workers)
         with contextlib.suppress(OSError):
             stop_file.unlink()
         if own_client is not None:
-            own_client.close()
-        if cluster is not None:
-            cluster.close()
+            close_client(own_client)
 
 
 # --------------------------------------------------------------------------- CLI

@@ -45,3 +45,24 @@ def test_one_log_spaced_picker_with_the_old_values():
             assert pipeline._log_frames(n, count) == old.tolist()
     assert tables.log_indices is log_spacing.log_indices
     assert pipeline.log_spaced is log_spacing.log_spaced
+
+
+def test_reproduce_uses_the_sweeps_local_cluster(monkeypatch, tmp_path):
+    """reproduce's series run on the sweep's local cluster (its workers note signals, as a sweep's do)."""
+    from taichi_gran.reproduce import driver
+
+    made = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_local_client(n):
+        made.append(n)
+        raise Stop
+
+    monkeypatch.setattr(driver, "local_client", fake_local_client)
+    import pytest
+
+    with pytest.raises(Stop):
+        driver.reproduce(["fig4"], out=tmp_path / "runs", figures=tmp_path / "figs", quick=True, workers=2)
+    assert made == [2]

@@ -10,6 +10,7 @@ from typing import Callable
 
 from ..scene import SceneError
 from ..sweep import _jsonable as jsonable  # NaN/inf -> null, numpy -> Python: the sweep's summaries do the same
+from ..sweep import close_client, local_client
 from .figures import FIGURE_CLASSES as PAPER_FIGURES, Figure, _axes
 from .fig4_long import Fig4Long
 from .phi_star import PhiStar
@@ -87,7 +88,8 @@ def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figure
             else:
                 specs = FIG_RUNS[name]
                 if client is None and any(s.settings for s in specs):
-                    client = _local_client(workers)
+                    # one cluster for every series of this invocation (workers keep their compiled kernels)
+                    client = local_client(workers)
                 report(f"{name}: runs in {out}")
                 runs = ensure_runs(specs, out, quick, workers, client, strict=name not in CAMPAIGNS)
             png = make_figure(name, runs, figures, quick=quick, replot=replot)
@@ -95,16 +97,5 @@ def reproduce(figs: list[str], out: str | os.PathLike = "runs/reproduce", figure
             pngs.append(png)
     finally:
         if client is not None:
-            cluster = client.cluster
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            close_client(client)
     return pngs
-
-
-def _local_client(workers: int):
-    """One local Dask cluster for every series of this invocation (workers keep their compiled kernels)."""
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    return Client(cluster)
