@@ -66,3 +66,20 @@ def test_reproduce_uses_the_sweeps_local_cluster(monkeypatch, tmp_path):
     with pytest.raises(Stop):
         driver.reproduce(["fig4"], out=tmp_path / "runs", figures=tmp_path / "figs", quick=True, workers=2)
     assert made == [2]
+
+
+def test_order_does_not_import_the_pipeline():
+    """analysis.order is a building block of analysis.pipeline, never the other way round (the scan over
+    runs, which needs the pipeline, is analysis.scan)."""
+    import ast
+    from pathlib import Path
+
+    import taichi_gran.analysis.order as order
+
+    tree = ast.parse(Path(order.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert "pipeline" not in imported and not any("pipeline" in (m or "") for m in imported)
+    from taichi_gran.analysis import OrderParameterScan
+    from taichi_gran.analysis.scan import OrderParameterScan as direct
+
+    assert OrderParameterScan is direct

@@ -42,7 +42,7 @@ problem with the file is a :class:`~taichi_gran.errors.RunFileError`), :func:`an
 computes everything and stores it in the file's ``/analysis`` group (:func:`load_analysis` reads
 it back).
 
-Modules: :mod:`.msd` (Eq. 1), :mod:`.activity` (Eq. 2, τ), :mod:`.order` (OP, Fig. 10),
+Modules: :mod:`.msd` (Eq. 1), :mod:`.activity` (Eq. 2, τ), :mod:`.order` (OP, Fig. 10), :mod:`.scan` (OP(φ), τ(φ)),
 :mod:`.structure` (Fig. 7), :mod:`.stripes` (the 2D S(q) and stripe order), :mod:`.demixing` (composition
 order and the stripe classifier), :mod:`.loops` (intra-cycle loops), :mod:`.rundata` (a run in memory), :mod:`.pipeline` (the whole
 file and its ``/analysis`` group); :mod:`._compute` is the pattern they share.
@@ -53,9 +53,10 @@ from ..errors import AnalysisError
 from ..packing import packing_fraction
 from .activity import Activity, RelaxationTime
 from .msd import StroboscopicMSD, resolve_window
-from .order import OrderParameter, OrderParameterScan
+from .order import OrderParameter
 from .pipeline import ANALYSIS_FORMAT, analyze_file, compute_analysis, load_analysis, write_analysis
 from .rundata import RunData, read_run
+from .scan import OrderParameterScan
 from .demixing import CompositionStructureFactor, DemixingOrder, classify, classify_seeds, mixed_peak_threshold
 from .loops import CycleLoops, contact_pairs, sample_cycles
 from .structure import StructureFactor
