@@ -203,6 +203,10 @@ def expand_grid(base: Scene, settings: dict[str, list], seeds: int = 1) -> list[
                 raise SceneError(f"sweep point {desc or base_name}: {problems[0].strip()} (from the --set "
                                  f"values of {', '.join(keys)})") from None
             raise SceneError(f"{e}\n(from the sweep settings {', '.join(keys)}; fix the --set values)") from None
+        if seeds > 1 and point["initial"]["source"] != "packing":
+            raise SceneError(f"seeds = {seeds}: the runs of a scene whose initial.source is "
+                             f"'{point['initial']['source']}' start from the same file and nothing in them is "
+                             f"random, so every seed would be the same run; use seeds = 1")
         seed0 = point["system"]["seed"]
         for s in range(seeds):
             d = copy.deepcopy(point.data)

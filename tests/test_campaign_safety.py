@@ -563,6 +563,15 @@ def test_system_keys_are_refused_with_a_file_source(source, key, value):
     Scene.from_dict({"system": {key: value}})  # with a packing they are the system
 
 
+def test_a_sweep_of_seeds_from_a_file_source_is_refused():
+    from taichi_gran.sweep import expand_grid
+
+    base = Scene.from_dict({"name": "from_file", "initial": {"source": "hdf5", "path": "start.h5"}})
+    with pytest.raises(SceneError, match=r"seeds = 3: the runs of a scene whose initial.source is 'hdf5'"):
+        expand_grid(base, {"drive.F0": [10, 20]}, seeds=3)
+    assert len(expand_grid(base, {"drive.F0": [10, 20]}, seeds=1)) == 2
+
+
 def test_a_sweep_over_tracer_ids_beyond_n_is_refused_before_any_run(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["sweep", _scene_file(tmp_path), "--set", "output.tracers=[999]", "--out", str(out)]) == 2
