@@ -162,7 +162,9 @@ def test_start_from_stored_frame_and_refuse_overwrite(tmp_path):
     first = tmp_path / "first.h5"
     Simulation(Scene.from_dict(SMALL)).run(cycles=1, out=first)
     last = read_frame(first, -1)
-    scene = Scene.from_dict(dict(SMALL, initial={"source": "hdf5", "path": str(first), "velocity": "keep"}))
+    # the file sets N, the box and the particles: the scene names no system keys (they would be refused)
+    from_file = {k: v for k, v in SMALL.items() if k != "system"}
+    scene = Scene.from_dict(dict(from_file, initial={"source": "hdf5", "path": str(first), "velocity": "keep"}))
     sim = Simulation(scene)
     np.testing.assert_allclose(sim.state.unwrapped_positions(), last["position"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(sim.state.velocities(), last["velocity"])
