@@ -50,8 +50,9 @@ def paper_scene_dict(n=2500, phi=0.82, mu=1.0, drag=50.0, F0=50.0, dt=0.001, pre
         d["plate"] = {}
     if structure is not None:  # engine.structure (serial/parallel), where this version of the engine has it
         d["engine"]["structure"] = structure
-    if data is not None:
+    if data is not None:  # the data file sets N, the box and the particles: no system keys (they are refused)
         d["initial"] = {"source": "lammps", "path": str(data), "velocity": "keep"}
+        del d["system"]
     return d
 
 
