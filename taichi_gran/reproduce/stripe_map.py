@@ -170,8 +170,12 @@ class StripeMap(Figure):
                 if not np.any(s):
                     continue
                 x = p["phi"][s] if a is not ax[0, 2] else p["f"][s]
+                if cls in ("absorbing", OVERLAP_LIMIT, FAILED):  # no pattern to colour by its Q2
+                    a.scatter(x, p["excursion"][s], c="k" if cls == "absorbing" else "0.6", marker=mk, s=40,
+                              linewidths=1.0, label=cls)
+                    continue
                 sc = a.scatter(x, p["excursion"][s], c=p["Q2_mean"][s], cmap=cmap, vmin=-1, vmax=1, marker=mk, s=40,
-                               edgecolors="k" if mk != "x" else None, linewidths=0.5, label=cls)
+                               edgecolors="k", linewidths=0.5, label=cls)
             a.set(xlabel="φ" if a is not ax[0, 2] else "f = ω/2π", ylabel="excursion A = F0/(ω√(γ²+m²ω²))  [d]",
                   title=title, yscale="log")
             if a is ax[0, 2]:
@@ -205,7 +209,7 @@ class StripeMap(Figure):
 
     def _snapshot_grid(self, rows: list[dict]) -> None:
         """renders/stripe-map/snapshots.png: the last frame of a representative run of each class found (the run
-        with the largest |Q2| of that class), and of the largest |a1|."""
+        with the largest |Q2| of that class), and of the most band-like and the most lane-like patterned runs."""
         if not rows or getattr(self, "out_dir", None) is None:
             return
         from ..analysis import read_run
@@ -217,8 +221,9 @@ class StripeMap(Figure):
             c = r["class"]
             if c not in picks or abs(r["Q2"]) > abs(picks[c]["Q2"]):
                 picks[c] = r
-        best = max(rows, key=lambda r: abs(r["a1"]))
-        picks.setdefault("largest |a1|", best)
+        patterned = [r for r in rows if r["class"] not in ("absorbing", OVERLAP_LIMIT, FAILED)] or rows
+        picks.setdefault("most band-like (largest Q2)", max(patterned, key=lambda r: r["Q2"]))
+        picks.setdefault("most lane-like (smallest Q2)", min(patterned, key=lambda r: r["Q2"]))
         fig, ax = _axes(1, len(picks), size=(3.2, 3.5))
         for a, (label, r) in zip(ax[0], picks.items()):
             path = next(p for p in self._runs() if Path(p).parent.name == r["series"] and Path(p).name == r["file"])
