@@ -22,7 +22,7 @@ CYCLE_FRAMES = 100  # frames per period of the finely sampled cycle (Figs. 2, 3)
 _POSITIONS = "particles/all/position/value"
 
 
-def _scene_of(path: Path) -> dict:
+def scene_of(path: Path) -> dict:
     """The resolved scene a run file stores (read once per version of the file)."""
     return copy.deepcopy(_stored_scene(str(path), os.stat(path).st_mtime_ns))
 
@@ -98,7 +98,7 @@ def stripe_series(path: Path, n_times: int = 12) -> tuple[dict, dict]:
     act = np.asarray(Activity().compute(read_run(path).frames).activity)
     a_end = float(np.mean(act[-max(10, act.size // 10):]))
     cyc = run.step[frames] * run.dt / run.period
-    f0 = np.full(len(frames), float(_scene_of(path)["drive"]["F0"]))
+    f0 = np.full(len(frames), float(scene_of(path)["drive"]["F0"]))
     table = {"cycle": cyc, "ratio": ratio, "anisotropy": anis, "S_y_peak": sy, "S_x_peak": sx, "peak_qy": qpk,
              "F0": f0, **{f"comp_{k}": v for k, v in comp.items()}}
     return table, {"final_ratio": float(ratio[-1]), "final_anisotropy": float(anis[-1]),

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .collectors import _scene_of, msd_table, tracer_table
+from .collectors import scene_of, msd_table, tracer_table
 from .figures import Figure, _n_small
 from .runs import MU_S_M_S_G
 from .tables import fit_slope, read_table
@@ -57,7 +57,7 @@ class Fig4Long(Figure):
         tables, info = {}, {"dt_check": {}, "long": {}, "rest": {}, "not_readable_now": self._unread}
         # --- Δt check against the Δt = 0.001 curves of Fig. 4
         for p in self._readable("fig4_long/dt_check"):
-            d = _scene_of(p)
+            d = scene_of(p)
             f = round(d["drive"]["F0"] / MU_S_M_S_G, 3)
             msd, _ = msd_table(p, transient=None if self.quick else 100)
             tables[f"msd_dt0.004_F0_{f:g}_seed_{d['system']['seed']}"] = msd
@@ -107,7 +107,7 @@ class Fig4Long(Figure):
         rest = {k: [] for k in ("F0_over_mu_m_g", "drag_large", "tracer", "below_1pct", "below_10pct", "flatness",
                                 "rms_speed")}
         for p in self._readable("fig4_long/rest"):
-            d = _scene_of(p)
+            d = scene_of(p)
             tr = tracer_table(p, 100, count=5, every=1)
             big = [k[3:] for k in tr if k.startswith("vx_") and int(k[3:]) >= _n_small(p)]
             for i in big:

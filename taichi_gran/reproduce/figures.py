@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .collectors import (_scene_of, activity_table, loop_summary, msd_table, stripe_series, structure_factor_tables,
+from .collectors import (scene_of, activity_table, loop_summary, msd_table, stripe_series, structure_factor_tables,
                          tracer_table)
 from .tables import fit_slope
 
@@ -117,7 +117,7 @@ class Fig4(Figure):
         tables, info = {}, {"runs": {}}
         msd_cols = {}
         for p in paths:
-            f0 = _scene_of(p)["drive"]["F0"]
+            f0 = scene_of(p)["drive"]["F0"]
             msd, m_info = msd_table(p, transient=None if self.quick else 100)
             msd_cols[f0] = msd
             m = msd["m"]
@@ -179,16 +179,16 @@ class Fig5(Figure):
 
     def collect(self):
         series = self.runs["fig5"] + self.runs["fig6"]
-        series = sorted(series, key=lambda p: _scene_of(p)["system"]["phi"])
+        series = sorted(series, key=lambda p: scene_of(p)["system"]["phi"])
         tables, info = {}, {"series": {}, "scan": {}}
         for p in series:
-            phi = _scene_of(p)["system"]["phi"]
+            phi = scene_of(p)["system"]["phi"]
             act, a_info = activity_table(p)
             tables[f"activity_phi_{phi:g}"] = act
             info["series"][f"phi={phi:g}"] = a_info
         scan = {"F0": [], "phi": [], "A_100": [], "A_last50": [], "delta2_0": []}
         for p in self.runs["scan"]:
-            d = _scene_of(p)
+            d = scene_of(p)
             _, a_info = activity_table(p)
             scan["F0"].append(d["drive"]["F0"])
             scan["phi"].append(d["system"]["phi"])
@@ -239,7 +239,7 @@ class Fig6(Figure):
         tables = {"stripe_order": order}
         info = {"run": path.name, "snapshots": [Path(i).name for i in self.images], "stripe_order": o_info}
         for p in self.runs.get("stripe_scan", []):  # larger drives (Fig. 6 only)
-            f0 = _scene_of(p)["drive"]["F0"]
+            f0 = scene_of(p)["drive"]["F0"]
             tables[f"stripe_order_F0_{f0:g}"], info[f"stripe_scan_F0={f0:g}"] = stripe_series(p)
             nf = _snapshot_frames(p, self.quick)[-1]
             render_run(p, frames=str(nf), out_dir=self.out_dir / f"snapshots_F0_{f0:g}", size=240 if self.quick else 900)
@@ -301,7 +301,7 @@ class Fig8(Fig6):
     folder = "fig9"
 
     def collect(self):
-        self.runs = {"fig9": [p for p in self.runs["fig9"] if abs(_scene_of(p)["system"]["phi"] - 0.795) < 1e-9]}
+        self.runs = {"fig9": [p for p in self.runs["fig9"] if abs(scene_of(p)["system"]["phi"] - 0.795) < 1e-9]}
         return super().collect()
 
 
@@ -311,9 +311,9 @@ class Fig9(Figure):
 
     def collect(self):
         tables, info = {}, {}
-        for p in sorted(self._series(), key=lambda p: (_scene_of(p)["system"]["phi"],
-                                                                                 _scene_of(p)["system"]["seed"])):
-            d = _scene_of(p)
+        for p in sorted(self._series(), key=lambda p: (scene_of(p)["system"]["phi"],
+                                                                                 scene_of(p)["system"]["seed"])):
+            d = scene_of(p)
             act, a_info = activity_table(p)
             key = f"activity_phi_{d['system']['phi']:g}_seed_{d['system']['seed']}"
             tables[key] = act
@@ -344,7 +344,7 @@ class Fig10(Figure):
         cols = {"phi": [], "seed": [], "op": [], "tau": [], "tau_crossed": [], "tau_A": [], "tau_A_reached": [],
                 "A_final": []}
         for p in self._series():
-            d = _scene_of(p)
+            d = scene_of(p)
             _, m_info = msd_table(p, transient=None)
             act, a_info = activity_table(p)
             cols["phi"].append(d["system"]["phi"])

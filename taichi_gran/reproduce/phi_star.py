@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .collectors import _scene_of
+from .collectors import scene_of
 from .figures import Figure
 from .runs import MU_S_M_S_G
 
@@ -115,7 +115,7 @@ class PhiStar(Figure):
             if status != "complete":  # 1000 cycles are cheap: only finished runs enter the scan
                 pending.append(f"{Path(p).name}: {status}")
                 continue
-            d = _scene_of(p)
+            d = scene_of(p)
             a, d2 = full_activity(p)
             n = a.size
             f0, phi, seed = d["drive"]["F0"], d["system"]["phi"], d["system"]["seed"]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..skin import drive_excursion
-from .collectors import _scene_of
+from .collectors import scene_of
 from .figures import Figure
 
 CLASS_MARKERS = {"absorbing": "x", "mixed": "P", "isotropic domains": "o", "bands": "s", "lanes": "D",
@@ -51,7 +51,7 @@ def run_row(path: Path) -> dict | str:
         run = read_run(path)
     except RunFileError as e:  # being written by an older writer that holds HDF5's lock, or damaged
         return f"not readable now: {str(e).splitlines()[0][:160]}"
-    sc = _scene_of(path)
+    sc = scene_of(path)
     frames = run.frames
     n = frames.shape[0] - 1
     failed = run.status.startswith("failed")
