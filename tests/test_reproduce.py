@@ -74,3 +74,42 @@ def test_rerun_skips_finished_runs_and_replot_needs_no_runs(quick_all):
     png.unlink()
     R.reproduce(["fig5"], out=runs / "nothing-here", figures=figs, quick=True, replot=True)
     assert png.exists()
+
+
+@pytest.fixture(scope="module")
+def quick_searches(tmp_path_factory):
+    """The three searches on N = 80 disks for 12 cycles (the same run tables, sweeps and figures)."""
+    base = tmp_path_factory.mktemp("searches")
+    runs, figs = base / "runs", base / "figs"
+    pngs = R.reproduce(list(R.CAMPAIGNS), out=runs, figures=figs, quick=True, workers=2)
+    return runs, figs, pngs
+
+
+@pytest.mark.slow  # (the fixture runs ~150 tiny runs, ~1 min)
+def test_searches_classify_every_run_and_apply_their_own_rules(quick_searches):
+    from taichi_gran.analysis.demixing import CLASSES
+    from taichi_gran.reproduce.phi_star import ACTIVE_A, PLATEAU_SLOPE
+    from taichi_gran.reproduce.stripe_map import FAILED, OVERLAP_LIMIT
+
+    runs, figs, pngs = quick_searches
+    assert sorted(p.parent.name for p in pngs) == sorted(R.CAMPAIGNS)
+    # stripe map: a row per run that ran, a class each; every state point of the table once
+    rows = R.read_table(figs / "stripe-map" / "stripe_map.csv")
+    points = R.read_table(figs / "stripe-map" / "points.csv")
+    n_runs = sum(len(R.run_paths(spec, runs, True)[1]) for spec in R.FIG_RUNS["stripe-map"])
+    summary = json.loads((figs / "stripe-map" / "summary.json").read_text())
+    assert len(rows["class"]) + len(summary["not_readable_now"]) == n_runs
+    assert set(rows["class"]) <= set(CLASSES) | {OVERLAP_LIMIT, FAILED}
+    stopped = rows["class"] == OVERLAP_LIMIT
+    assert all("too soft" in st for st in rows["status"][stopped])
+    assert len(points["class"]) == len({(d, f, round(w, 6), ph) for d, f, w, ph in
+                                        zip(rows["drag"], rows["F0"], rows["omega"], rows["phi"])})
+    # phi*: one row per run, and the active flag is the documented rule applied to the row's own numbers
+    scan = R.read_table(figs / "phi-star" / "scan.csv")
+    n_phi = sum(len(R.run_paths(spec, runs, True)[1]) for spec in R.FIG_RUNS["phi-star"])
+    assert len(scan["phi"]) == n_phi
+    rule = (scan["A_late"] >= ACTIVE_A) & (scan["A_slope_last_decade"] > PLATEAU_SLOPE)
+    np.testing.assert_array_equal(scan["active"].astype(bool), rule)
+    # fig4-long: the rests of the passive tracers for every (F0, drag) of the table
+    rest = json.loads((figs / "fig4-long" / "summary.json").read_text())["rest"]
+    assert len(rest) == 2 * 3 and all(0 <= v["below_1pct"] <= v["below_10pct"] <= 1 for v in rest.values())
