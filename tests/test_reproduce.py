@@ -102,8 +102,9 @@ def test_searches_classify_every_run_and_apply_their_own_rules(quick_searches):
     assert set(rows["class"]) <= set(CLASSES) | {OVERLAP_LIMIT, FAILED}
     stopped = rows["class"] == OVERLAP_LIMIT
     assert all("too soft" in st for st in rows["status"][stopped])
-    assert len(points["class"]) == len({(d, f, round(w, 6), ph) for d, f, w, ph in
-                                        zip(rows["drag"], rows["F0"], rows["omega"], rows["phi"])})
+    assert len(points["class"]) == len({(d, f, round(w, 6), ph, n, round(lx / ly, 3)) for d, f, w, ph, n, lx, ly in
+                                        zip(rows["drag"], rows["F0"], rows["omega"], rows["phi"], rows["N"],
+                                            rows["Lx"], rows["Ly"])})
     # phi*: one row per run, and the active flag is the documented rule applied to the row's own numbers
     scan = R.read_table(figs / "phi-star" / "scan.csv")
     n_phi = sum(len(R.run_paths(spec, runs, True)[1]) for spec in R.FIG_RUNS["phi-star"])

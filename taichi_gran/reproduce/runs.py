@@ -74,8 +74,12 @@ STRIPE_MAP_RUNS = [
                                                 "drive.F0": [50, 100, 150, 200], "system.phi": [0.75, 0.775, 0.80]}),
     Runs("stripe_map", "stripe_map/omega_pi", {"drive.omega": [_PI], "drive.F0": [50, 100, 150, 200],
                                                "system.phi": [0.75, 0.775, 0.80]}),
-    # seeds 2 and 3 where the first seed demixes (isotropic domains at F0 >= 100, phi >= 0.75 in the first pass)
-    Runs("stripe_map", "stripe_map/omega_2pi_seeds", {"drive.F0": [100, 150, 200, 250],
+    # the finite box at the most band-like points of the first pass (phi = 0.80, F0 = 75 and 100: Q2 = 0.2):
+    # a 2:1 box (long along the drive, where bands are modulated) and N = 10^4 (L = 122 d)
+    Runs("stripe_map", "stripe_map/box_2to1", {"drive.F0": [75, 100], "system.phi": [0.80], "system.aspect": [2.0]}),
+    Runs("stripe_map", "stripe_map/n10000", {"drive.F0": [75, 100], "system.phi": [0.80], "system.n": [10000]}),
+    # seeds 2 and 3 where the first seed demixes (isotropic domains at F0 >= 75, phi >= 0.75 in the first pass)
+    Runs("stripe_map", "stripe_map/omega_2pi_seeds", {"drive.F0": [75, 100, 150, 200],
                                                       "system.phi": [0.75, 0.775, 0.80], "system.seed": [2, 3]}),
 ]
 # The φ* scan (REPRODUCTION.md claim 6): F0 = 1.5, 2, 3 μ_s m_s g (μ_s m_s g = 0.5236) over φ = 0.74-0.83, and
@@ -160,8 +164,9 @@ def ensure_single(scene: Scene, path: Path, progress: bool = False) -> Path:
 
 
 def spec_settings(spec: Runs, quick: bool) -> dict:
-    """The sweep settings of ``spec``; ``--quick`` drops a swept ``output.cycles`` (its runs are QUICK_CYCLES long)."""
-    return {k: v for k, v in spec.settings.items() if not (quick and k == "output.cycles")}
+    """The sweep settings of ``spec``; ``--quick`` drops a swept ``output.cycles`` and ``system.n`` (its runs are
+    QUICK_CYCLES long, on QUICK_N disks)."""
+    return {k: v for k, v in spec.settings.items() if not (quick and k in ("output.cycles", "system.n"))}
 
 
 def run_paths(spec: Runs, out: Path, quick: bool) -> tuple[Scene, list[tuple[str, Scene, Path]]]:
