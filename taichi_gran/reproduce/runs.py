@@ -70,6 +70,12 @@ STRIPE_MAP_RUNS = [
                                                 "system.phi": [0.775]}),
     Runs("stripe_map", "stripe_map/omega_8pi", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
                                                 "drive.F0": [200, 250], "system.phi": [0.775]}),
+    # added after the first pass: the most band-like runs were at omega = 8 pi (Q2 = 0.21-0.24, a1 up to 0.99, slab
+    # anisotropy +0.22): higher phi there, and omega = 16 pi (dt = 0.00125: 100 steps a period)
+    Runs("stripe_map", "stripe_map/omega_8pi_phi", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
+                                                    "drive.F0": [200, 250], "system.phi": [0.75, 0.80]}),
+    Runs("stripe_map", "stripe_map/omega_16pi", {"drive.omega": [16 * _PI], "integration.dt": [0.00125],
+                                                 "drive.F0": [200, 250], "system.phi": [0.775, 0.80]}),
     Runs("stripe_map", "stripe_map/mass_drag", {"species.small.drag": [26.18], "species.large.drag": [71.84],
                                                 "drive.F0": [50, 100, 150, 200], "system.phi": [0.75, 0.775, 0.80]}),
     Runs("stripe_map", "stripe_map/omega_pi", {"drive.omega": [_PI], "drive.F0": [50, 100, 150, 200],
