@@ -1,7 +1,7 @@
 """Plain-NumPy re-implementation of LAMMPS ``gran/hooke/history`` + ``fix nve/sphere`` in 2D.
 
 This is the independent check of the reference trajectories in this folder (no LAMMPS and
-no Taichi needed). It follows /work/docs/force-law.md operation by operation, in
+no Taichi needed). It follows docs/force-law.md operation by operation, in
 the same floating-point order as ``pair_gran_hooke_history.cpp``, so that it agrees with
 LAMMPS to round-off (the remaining differences come from the order in which pair forces
 are summed onto an atom).
