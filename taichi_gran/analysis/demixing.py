@@ -37,6 +37,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import AnalysisError
 from ._compute import Compute, computed_property, read_only
+from .stripes import fourier_modes
 
 __all__ = [
     "CompositionStructureFactor",
@@ -133,10 +134,7 @@ class CompositionStructureFactor(Compute):
         pos, L = _positions_and_box(positions, box)
         amp, norm = _normalised_amplitude(_labels(driven, len(pos)))
         kx, ky = np.arange(-self._K[0], self._K[0] + 1), np.arange(-self._K[1], self._K[1] + 1)
-        r = _wrap(pos, L)  # exact for reciprocal vectors; keeps the phases accurate
-        ex = np.exp(1j * np.outer(2 * np.pi * kx / L[0], r[:, 0])) * amp  # (2K_x+1, N)
-        ey = np.exp(1j * np.outer(r[:, 1], 2 * np.pi * ky / L[1]))  # (N, 2K_y+1)
-        rho = ex @ ey  # rho[k_x, k_y] = Σ_j (σ_j − σ̄) exp(i q·r_j)
+        rho = fourier_modes(pos, L, kx, ky, weights=amp)  # Σ_j (σ_j − σ̄) exp(i q·r_j)
         self._S = read_only((rho.real**2 + rho.imag**2) / norm)
         self._qx, self._qy = read_only(2 * np.pi * kx / L[0]), read_only(2 * np.pi * ky / L[1])
         self._sigma_mean, self._n = float(np.mean(np.where(np.asarray(driven), 1.0, -1.0))), len(pos)

@@ -27,7 +27,22 @@ import numpy as np
 
 from ._compute import Compute, computed_property, read_only  # the analysis classes' pattern
 
-__all__ = ["StructureFactor2D", "StripeOrder"]
+__all__ = ["StructureFactor2D", "StripeOrder", "fourier_modes"]
+
+
+def fourier_modes(positions: np.ndarray, box: np.ndarray, kx: np.ndarray, ky: np.ndarray,
+                  weights: np.ndarray | None = None) -> np.ndarray:
+    """ρ[k_x, k_y] = Σ_j w_j exp(i q·r_j), q = 2π (k_x/L_x, k_y/L_y), on the box's reciprocal lattice.
+
+    The positions are wrapped first (exact for reciprocal vectors; keeps the phases accurate), and the sum over
+    particles is one matrix product of the x and y phase factors.
+    """
+    r = np.mod(positions, box)
+    ex = np.exp(1j * np.outer(2 * np.pi * kx / box[0], r[:, 0]))  # (len kx, N)
+    if weights is not None:
+        ex = ex * weights
+    ey = np.exp(1j * np.outer(r[:, 1], 2 * np.pi * ky / box[1]))  # (N, len ky)
+    return ex @ ey
 
 
 class StructureFactor2D(Compute):
@@ -64,10 +79,7 @@ class StructureFactor2D(Compute):
         L = np.asarray(box, dtype=float)
         K = self._K
         kx, ky = np.arange(-K, K + 1), np.arange(0, K + 1)
-        r = np.mod(pos, L)  # exact for reciprocal vectors; keeps the phases accurate
-        ex = np.exp(1j * np.outer(2 * np.pi * kx / L[0], r[:, 0]))  # (2K+1, N)
-        ey = np.exp(1j * np.outer(r[:, 1], 2 * np.pi * ky / L[1]))  # (N, K+1)
-        rho = ex @ ey  # rho[kx, ky] = Σ_j exp(i q·r_j)
+        rho = fourier_modes(pos, L, kx, ky)
         self._S = read_only((rho.real**2 + rho.imag**2) / len(pos))
         self._qx, self._qy = read_only(2 * np.pi * kx / L[0]), read_only(2 * np.pi * ky / L[1])
         self._n = len(pos)
