@@ -295,16 +295,22 @@ def _points(out):
     return {p["label"]: p["status"] for p in json.loads((out / "sweep.json").read_text())["points"]}
 
 
+def _stopped_points(out, files, signame):
+    """The points a signal stopped; every other point must have completed (on a busy machine one point may
+    finish in the moment before the signal)."""
+    statuses = _points(out)
+    stopped = [f for f in files if statuses[f.stem].startswith(f"interrupted: {signame} at step ")]
+    assert stopped and all(statuses[f.stem] == "complete" for f in files if f not in stopped), statuses
+    return stopped
+
+
 def test_sigterm_to_a_sweep_checkpoints_its_points_and_a_rerun_continues_them(tmp_path):
     proc, argv, out, files = _start_sweep(tmp_path)
     proc.send_signal(signal.SIGTERM)
     stdout, err = proc.communicate(timeout=240)
     assert proc.returncode == 143, err
     assert "Traceback" not in err and "Traceback" not in stdout, err
-    statuses = _points(out)
-    # (on a busy machine one point may finish in the moment before the signal)
-    stopped = [f for f in files if statuses[f.stem].startswith("interrupted: SIGTERM at step ")]
-    assert stopped and all(statuses[f.stem] == "complete" for f in files if f not in stopped), statuses
+    stopped = _stopped_points(out, files, "SIGTERM")
     assert err.count(f"interrupted: SIGTERM: sweep stopped: {len(stopped)} running point(s) checkpointed") == 1, err
     inodes = [f.stat().st_ino for f in files]
     for f in stopped:
@@ -328,9 +334,7 @@ def test_ctrl_c_to_the_whole_process_group_stops_a_sweep_without_worker_tracebac
     stdout, err = proc.communicate(timeout=240)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    statuses = _points(out)
-    stopped = [f for f in files if statuses[f.stem].startswith("interrupted: SIGINT at step ")]
-    assert stopped and all(statuses[f.stem] == "complete" for f in files if f not in stopped), statuses
+    stopped = _stopped_points(out, files, "SIGINT")
     assert all(status(f).startswith("interrupted: SIGINT") for f in stopped)
 
 
