@@ -61,6 +61,24 @@ FIG_RUNS["fig10"] = FIG_RUNS["fig9"]
 # φ, for the two readings of the paper's drag (γ_v on every disk, or m γ_v: 26.18 on the small, 71.84 on the large
 # disks). ω = 8π needs Δt = 0.0025 (a whole number of steps per period). Order: cheapest and most telling first.
 _PI = 3.141592653589793
+_BEST = {"drive.omega": [16 * _PI], "integration.dt": [0.00125], "system.phi": [0.80]}
+STRIPE_MAP_BEST_POINT_RUNS = [
+    Runs("stripe_map", "stripe_map/omega_16pi_seeds", {"drive.omega": [16 * _PI], "integration.dt": [0.00125],
+                                                       "drive.F0": [200, 250], "system.phi": [0.775, 0.80],
+                                                       "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/best_mu03", {**_BEST, "drive.F0": [250], "contact.mu": [0.3],
+                                                "system.seed": [1, 2, 3]}),
+    Runs("stripe_map", "stripe_map/best_gamma10", {**_BEST, "drive.F0": [125, 250], "species.small.drag": [10.0],
+                                                   "species.large.drag": [10.0], "system.seed": [1, 2, 3]}),
+    Runs("stripe_map", "stripe_map/best_box_2to1", {**_BEST, "drive.F0": [250], "system.aspect": [2.0],
+                                                    "system.seed": [1, 2]}),
+    Runs("stripe_map", "stripe_map/best_n10000", {**_BEST, "drive.F0": [250], "system.n": [10000]}),
+    Runs("stripe_map", "stripe_map/best_long", {**_BEST, "drive.F0": [250], "output.cycles": [20000],
+                                                "system.seed": [1, 2]}),
+    Runs("stripe_map", "stripe_map/omega_8pi_seeds", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
+                                                      "drive.F0": [200, 250], "system.phi": [0.75, 0.775, 0.80],
+                                                      "system.seed": [2, 3]}),
+]
 STRIPE_MAP_RUNS = [
     Runs("stripe_map", "stripe_map/omega_2pi", {"drive.F0": [50, 100, 150, 200, 250],
                                                 "system.phi": [0.70, 0.75, 0.775, 0.80]}),
@@ -87,6 +105,24 @@ STRIPE_MAP_RUNS = [
     # seeds 2 and 3 where the first seed demixes (isotropic domains at F0 >= 75, phi >= 0.75 in the first pass)
     Runs("stripe_map", "stripe_map/omega_2pi_seeds", {"drive.F0": [75, 100, 150, 200],
                                                       "system.phi": [0.75, 0.775, 0.80], "system.seed": [2, 3]}),
+    # added in the third pass: the band-like micro-order of omega = 8 pi and 16 pi (Q2 up to 0.37, slab anisotropy
+    # up to +0.31) tested as issue 17 asks: seeds 2 and 3, then at the best point (omega = 16 pi, phi = 0.80,
+    # F0 = 250) friction mu = 0.3, drag gamma_v = 10 (at the same F0: twice the excursion; and at F0 = 125: the same
+    # excursion), 2 x 10^4 cycles, N = 10^4 and a 2:1 box
+    *STRIPE_MAP_BEST_POINT_RUNS,
+    # the frequency series completed at every phi of hypothesis 1 (omega = pi, 4 pi, 8 pi at phi = 0.70-0.80)
+    Runs("stripe_map", "stripe_map/omega_4pi_phi", {"drive.omega": [4 * _PI], "drive.F0": [100, 200, 250],
+                                                    "system.phi": [0.70, 0.75, 0.80]}),
+    Runs("stripe_map", "stripe_map/omega_8pi_phi070", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
+                                                       "drive.F0": [200, 250], "system.phi": [0.70]}),
+    Runs("stripe_map", "stripe_map/omega_pi_phi070", {"drive.omega": [_PI], "drive.F0": [50, 100, 150],
+                                                      "system.phi": [0.70]}),
+    # hypothesis 3: excursions beyond the overlap limit of k_n = 1000 (A = 1.3 d and 1.9 d at omega = 2 pi) with
+    # k_n = 10 F0 and dt = 0.004 (1000/k_n)^(1/2) rounded down to a whole number of steps a period, a departure
+    # from Table 1 (k_n = 1000)
+    *[Runs("stripe_map", f"stripe_map/stiff_F0_{f0}", {"drive.F0": [f0], "contact.kn": [10.0 * f0],
+                                                      "integration.dt": [dt], "system.phi": [0.75, 0.80]})
+      for f0, dt in ((400, 0.002), (600, 0.0016))],
 ]
 # The φ* scan (REPRODUCTION.md claim 6): F0 = 1.5, 2, 3 μ_s m_s g (μ_s m_s g = 0.5236) over φ = 0.74-0.83, and
 # F0 = 1 μ_s m_s g (the sliding threshold of a lone small disk) at two φ.
