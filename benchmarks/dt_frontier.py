@@ -6,7 +6,8 @@ the seed-to-seed standard deviation σ, and the change from Δt = 0.001 in units
 an observable's **frontier** is the largest Δt whose change stays within 2σ, with every smaller Δt also within.
 It also gives the z-score of the change against its standard error √(σ₁²/n₁ + σ₂²/n₂) (stricter with many seeds)
 and the cost, cycles per wall-second of one run on one core (from the sweeps' steps/s; the runs shared the
-2 cores with one other run).
+2 cores with one other run). With ``--json``, the systems of an existing JSON that none of the folders holds are
+kept (run files are not committed; the JSON is), so the table grows across sessions.
 
     python benchmarks/dt_frontier.py runs/dt_check/* --json benchmarks/dt_frontier.json \
         --figure docs/dt_frontier.png --markdown docs/dt_frontier_table.md
@@ -22,11 +23,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from taichi_gran.analysis import Activity, read_run
+from taichi_gran.analysis import Activity, StroboscopicMSD, read_run
 from taichi_gran.errors import RunFileError
 from taichi_gran.analysis.demixing import DemixingOrder, classify
 
 REF_DT = 0.001
+MSD_LAGS = (1, 10, 100)  # cycles
 
 
 def observables(path: Path) -> dict[str, float]:
@@ -41,6 +43,11 @@ def observables(path: Path) -> dict[str, float]:
     dm = DemixingOrder().compute(run.frames[-1], run.box, driven)
     out.update({"a1": dm.a1, "Q2": dm.Q2, "domain size": dm.domain_size, "S_cc peak": dm.peak,
                 "slab anisotropy": dm.slab_anisotropy})
+    # Δ_s²(m) of Figs. 3 and 4 (x, all disks) over the second half of the run, at the lags it can hold
+    lags = [m for m in MSD_LAGS if m < n - n // 2]
+    if lags:
+        msd = StroboscopicMSD().compute(run.frames, n_min=n // 2, lags=lags)
+        out.update({f"Δ_s²(m = {m})": float(v) for m, v in zip(msd.lags, msd.msd)})
     out["class"] = classify(dm, float(np.mean(a[-max(10, n // 10):])))
     return out
 
@@ -192,6 +199,9 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", default=None)
     args = ap.parse_args(argv)
     report = collect(args.folders)
+    if args.json and Path(args.json).exists():  # run files stay out of git: keep the systems not read now
+        now = {e["system"] for e in report}
+        report += [e for e in json.loads(Path(args.json).read_text())["report"] if e["system"] not in now]
     front = frontiers(report)
     table = markdown(report, front)
     print(table)

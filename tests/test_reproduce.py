@@ -37,6 +37,32 @@ def test_unknown_figure_is_refused(tmp_path):
         R.reproduce(["fig11"], out=tmp_path, figures=tmp_path)
 
 
+def test_stripe_map_carries_the_rows_of_runs_not_here(tmp_path):
+    """The committed stripe_map.csv outlives the run files: a row is carried when its run is in the run table and
+    was not read now, takes missing coordinates from that run's scene, and is dropped (with the reason) when the
+    table no longer has its run; a --quick table is never carried."""
+    from taichi_gran.reproduce.stripe_map import carried_rows, point_key
+
+    runs = {spec.folder: R.run_paths(spec, tmp_path, False)[1] for spec in R.FIG_RUNS["stripe-map"]}
+    mu03 = runs["stripe_map/best_mu03"][0][2]
+    base = runs["stripe_map/omega_16pi"][-1][2]  # omega = 16 pi, F0 = 250, phi = 0.80, seed 1
+    table = {"series": ["best_mu03", "omega_16pi", "omega_16pi"], "file": [mu03.name, base.name, "gone.h5"],
+             "Q2": [0.1, 0.2, 0.3], "N": [2500] * 3, "Lx": [60.3] * 3, "Ly": [60.3] * 3}
+    R.write_table(tmp_path / "stripe_map.csv", table)
+    (tmp_path / "summary.json").write_text(json.dumps({"quick": False}))
+    rows, dropped = carried_rows(tmp_path / "stripe_map.csv", {("omega_16pi", base.name)}, quick=False)
+    assert [r["file"] for r in rows] == [mu03.name] and rows[0]["source"] == "earlier table"
+    assert rows[0]["mu"] == 0.3 and rows[0]["F0"] == 250 and rows[0]["Q2"] == pytest.approx(0.1)
+    assert dropped == ["omega_16pi/gone.h5: not in the run table"]
+    # the carried point differs from the mu = 1 point only by mu
+    rows1, _ = carried_rows(tmp_path / "stripe_map.csv", set(), quick=False)
+    k03, k1 = point_key(rows1[0]), point_key(rows1[1])
+    assert [a == b for a, b in zip(k03, k1)].count(False) == 1
+    assert carried_rows(tmp_path / "stripe_map.csv", set(), quick=True) == ([], [])
+    (tmp_path / "summary.json").write_text(json.dumps({"quick": True}))
+    assert carried_rows(tmp_path / "stripe_map.csv", set(), quick=False) == ([], [])
+
+
 @pytest.fixture(scope="module")
 def quick_all(tmp_path_factory):
     base = tmp_path_factory.mktemp("reproduce")
@@ -102,9 +128,11 @@ def test_searches_classify_every_run_and_apply_their_own_rules(quick_searches):
     assert set(rows["class"]) <= set(CLASSES) | {OVERLAP_LIMIT, FAILED}
     stopped = rows["class"] == OVERLAP_LIMIT
     assert all("too soft" in st for st in rows["status"][stopped])
-    assert len(points["class"]) == len({(d, f, round(w, 6), ph, n, round(lx / ly, 3)) for d, f, w, ph, n, lx, ly in
-                                        zip(rows["drag"], rows["F0"], rows["omega"], rows["phi"], rows["N"],
-                                            rows["Lx"], rows["Ly"])})
+    # one point per scene of the run table up to its seed (counted from the scenes, not from the CSV's columns)
+    scenes = {json.dumps({**sc.data, "name": None, "system": {**sc["system"], "seed": None},
+                          "output": {**sc["output"], "file": None}}, sort_keys=True)
+              for spec in R.FIG_RUNS["stripe-map"] for _, sc, _ in R.run_paths(spec, runs, True)[1]}
+    assert len(points["class"]) == len(scenes)
     # phi*: one row per run, and the active flag is the documented rule applied to the row's own numbers
     scan = R.read_table(figs / "phi-star" / "scan.csv")
     n_phi = sum(len(R.run_paths(spec, runs, True)[1]) for spec in R.FIG_RUNS["phi-star"])

@@ -68,10 +68,9 @@ def run_row(path: Path) -> dict | str:
     ell = [DemixingOrder().compute(frames[k], run.box, driven).domain_size for k in trend]
     half = DemixingOrder().compute(frames[n // 2], run.box, driven)
     omega = sc["drive"]["omega"]
-    row = {"series": Path(path).parent.name, "file": Path(path).name, "drag": drag_reading(sc), "F0": sc["drive"]["F0"], "omega": omega,
-           "f": omega / (2 * math.pi), "phi": sc["system"]["phi"], "excursion": drive_excursion(sc) / 2,
-           "seed": sc["system"]["seed"], "N": int(frames.shape[1]), "Lx": float(run.box[0]), "Ly": float(run.box[1]),
-           "dt": sc["integration"]["dt"], "cycles": n, "target": sc["output"]["cycles"], "status": run.status,
+    row = {"series": Path(path).parent.name, "file": Path(path).name, **scene_parameters(sc),
+           "excursion": drive_excursion(sc) / 2, "N": int(frames.shape[1]), "Lx": float(run.box[0]),
+           "Ly": float(run.box[1]), "cycles": n, "status": run.status, "source": "run file",
            "class": (OVERLAP_LIMIT if "too soft" in run.status else FAILED) if failed else classify(dm, a_end),
            "A_end": a_end, "A_100": float(act[100]) if act.size > 100 else float("nan")}
     row["plateau_A"], row["plateau_end"] = plateau(act)
@@ -104,14 +103,73 @@ def plateau(act: np.ndarray) -> tuple[float, float]:
     return level, float("nan")
 
 
+def scene_parameters(sc: dict) -> dict:
+    """The map's coordinates of a run: everything its series vary, read from its scene."""
+    omega = sc["drive"]["omega"]
+    small, large = sc["species"][0], sc["species"][1]
+    return {"drag": drag_reading(sc), "gamma_small": small["drag"], "gamma_large": large["drag"],
+            "mu": sc["contact"]["mu"], "kn": sc["contact"]["kn"], "F0": sc["drive"]["F0"], "omega": omega,
+            "f": omega / (2 * math.pi), "phi": sc["system"]["phi"], "seed": sc["system"]["seed"],
+            "dt": sc["integration"]["dt"], "target": sc["output"]["cycles"]}
+
+
+#: the columns that make a state point (its seeds share them)
+POINT_COLUMNS = ("drag", "gamma_small", "gamma_large", "mu", "kn", "F0", "omega", "phi", "N", "aspect", "dt",
+                 "target")
+
+
 def point_key(row: dict) -> tuple:
-    return (row["drag"], row["F0"], round(row["omega"], 9), row["phi"], row["N"], round(row["Lx"] / row["Ly"], 3),
-            row["dt"])
+    """The state point of a row: every coordinate but the seed (ω rounded to 1e-6: it is 2π × f in floating point,
+    and the CSV keeps 10 digits)."""
+    return tuple(round(float(row["omega"]), 6) if k == "omega" else
+                 round(float(row["Ly"]) / float(row["Lx"]), 3) if k == "aspect" else row[k] for k in POINT_COLUMNS)
+
+
+def is_base_point(row: dict) -> bool:
+    """A point of the map's base plane (panels a-c): μ = 1, N = 2500, a square box, 5000 cycles, the drag
+    γ_v = 50 on every disk or 50 m (its LAMMPS reading); any k_n (the stiff points are labelled)."""
+    return (float(row["mu"]) == 1.0 and int(row["N"]) == 2500 and math.isclose(float(row["Lx"]), float(row["Ly"]))
+            and int(row["target"]) == 5000 and float(row["gamma_small"]) in (50.0, 26.18))
+
+
+def carried_rows(previous: Path, present: set[tuple[str, str]], quick: bool) -> tuple[list[dict], list[str]]:
+    """The rows of the map's earlier CSV (``previous``) whose run files are not readable here, so that the map
+    accumulates across machines and sessions (run files stay out of git; the CSV is committed): a row is kept
+    when its run is in the run table and no run file of it was read now. Rows of an earlier CSV lacking a
+    coordinate column get it from the run table's scene of that file. Never in --quick mode (a quick table is
+    not carried into a full one, nor the other way round). Returns the rows and what was dropped, and why."""
+    from .runs import STRIPE_MAP_RUNS, run_paths
+    from .tables import read_table
+
+    summary = previous.parent / "summary.json"
+    if quick or not previous.exists() or not summary.exists():
+        return [], []
+    import json
+
+    if json.loads(summary.read_text()).get("quick", True):
+        return [], []
+    table = read_table(previous)
+    scenes = {(Path(spec.folder).name, path.name): sc for spec in STRIPE_MAP_RUNS
+              for _, sc, path in run_paths(spec, Path("."), False)[1]}
+    rows, dropped = [], []
+    for i in range(len(table["file"])):
+        r = {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in table.items()}
+        key = (str(r["series"]), str(r["file"]))
+        if key in present:
+            continue
+        if key not in scenes:
+            dropped.append(f"{key[0]}/{key[1]}: not in the run table")
+            continue
+        for k, v in scene_parameters(scenes[key].data).items():
+            r.setdefault(k, v)
+        r["source"] = "earlier table"
+        rows.append(r)
+    return rows, dropped
 
 
 class StripeMap(Figure):
     name, title = "stripe-map", "Claim 5: the stripe map (viscous system, mu = 1)"
-    panels = (1, 4)
+    panels = (1, 5)
 
     def _runs(self):
         return [p for folder, paths in sorted(self.runs.items()) if folder.startswith("stripe_map") for p in paths]
@@ -123,35 +181,48 @@ class StripeMap(Figure):
         for p in self._runs():
             r = run_row(p)
             (rows.append(r) if isinstance(r, dict) else unread.append(f"{Path(p).name}: {r}"))
-        cols = {k: np.asarray([r[k] for r in rows]) for k in (rows[0] if rows else {})}
+        fresh = {(r["series"], r["file"]) for r in rows}
+        earlier, dropped = carried_rows(self.out_dir / "stripe_map.csv", fresh, self.quick) \
+            if getattr(self, "out_dir", None) is not None else ([], [])
+        columns = list(rows[0]) if rows else list(earlier[0]) if earlier else []
+        rows += [{k: r.get(k, float("nan")) for k in columns} for r in earlier]
+        rows.sort(key=lambda r: (r["series"], r["file"]))
+        cols = {k: np.asarray([r[k] for r in rows]) for k in columns}
         points = defaultdict(list)
         for r in rows:
             points[point_key(r)].append(r)
-        pt = {k: [] for k in ("drag", "F0", "omega", "f", "phi", "excursion", "N", "seeds", "min_cycles", "class",
-                               "seed_classes", "a1_mean", "Q2_mean", "peak_mean", "ell_over_L_mean")}
-        for key, rs in sorted(points.items()):
+        pt = {k: [] for k in ("drag", "gamma_small", "mu", "kn", "F0", "omega", "f", "phi", "excursion", "N",
+                               "aspect", "dt", "target", "base", "seeds", "min_cycles", "class", "seed_classes",
+                               "a1_mean", "Q2_mean", "Q2_std", "peak_mean", "slab_anisotropy_mean",
+                               "ell_over_L_mean")}
+        for key, rs in sorted(points.items(), key=lambda kv: tuple(map(str, kv[0]))):
             stopped = [r["class"] for r in rs if r["class"] in (OVERLAP_LIMIT, FAILED)]
             if stopped:
                 cls = OVERLAP_LIMIT if OVERLAP_LIMIT in stopped else FAILED
             else:
                 cls = classify_seeds([r["class"] for r in rs], [r["wavelength_ratio"] for r in rs])
-            for k in ("drag", "F0", "omega", "f", "phi", "excursion", "N"):
+            for k in ("drag", "gamma_small", "mu", "kn", "F0", "omega", "f", "phi", "excursion", "N", "dt",
+                      "target"):
                 pt[k].append(rs[0][k])
+            pt["aspect"].append(round(float(rs[0]["Ly"]) / float(rs[0]["Lx"]), 3))
+            pt["base"].append(int(is_base_point(rs[0])))
             pt["seeds"].append(len(rs))
             pt["min_cycles"].append(min(r["cycles"] for r in rs))
             pt["class"].append(cls)
             pt["seed_classes"].append("/".join(r["class"] for r in rs))
-            for m in ("a1", "Q2", "peak", "ell_over_L"):
+            for m in ("a1", "Q2", "peak", "slab_anisotropy", "ell_over_L"):
                 pt[f"{m}_mean"].append(float(np.mean([r[m] for r in rs])))
+            pt["Q2_std"].append(float(np.std([r["Q2"] for r in rs], ddof=1)) if len(rs) > 1 else float("nan"))
         counts = {c: int(sum(1 for c2 in pt["class"] if c2 == c)) for c in CLASS_MARKERS}
         info = {"runs": len(rows), "points": len(pt["class"]), "classes": counts, "not_readable_now": unread,
+                "rows_from_earlier_table": len(earlier), "earlier_rows_dropped": dropped,
                 "stripes_found": [dict(drag=d, F0=f, omega=w, phi=ph) for d, f, w, ph, c in
                                   zip(pt["drag"], pt["F0"], pt["omega"], pt["phi"], pt["class"]) if c == "bands"],
                 "unfinished_runs": int(sum(1 for r in rows if r["cycles"] < r["target"]))}
         info["plateau"] = {f"F0={r['F0']:g},phi={r['phi']:g},seed={r['seed']}": {
             "level": r["plateau_A"], "end": r["plateau_end"], "cycles": r["cycles"], "A_end": r["A_end"]}
-            for r in rows if r["drag"] == "gamma_v" and math.isclose(r["f"], 1.0)}
-        self._snapshot_grid(rows)
+            for r in rows if r["drag"] == "gamma_v" and math.isclose(r["f"], 1.0) and is_base_point(r)}
+        self._snapshot_grid([r for r in rows if r["source"] == "run file"])
         return {"stripe_map": cols, "points": {k: np.asarray(v) for k, v in pt.items()}}, info
 
     def draw(self, t, fig):
@@ -160,9 +231,11 @@ class StripeMap(Figure):
         _, ax = fig
         p = t["points"]
         cmap = colormaps["coolwarm"]
-        panels = [(ax[0, 0], (p["drag"] == "gamma_v") & np.isclose(p["f"], 1.0), "(a) γ_v on every disk, ω = 2π"),
-                  (ax[0, 1], p["drag"] == "m_gamma_v", "(b) drag m γ_v (LAMMPS reading), ω = 2π"),
-                  (ax[0, 2], (p["drag"] == "gamma_v") & ~np.isclose(p["f"], 1.0), "(c) other ω: A against f")]
+        base = p["base"].astype(bool)
+        panels = [(ax[0, 0], base & (p["drag"] == "gamma_v") & np.isclose(p["f"], 1.0),
+                   "(a) γ_v on every disk, ω = 2π"),
+                  (ax[0, 1], base & (p["drag"] == "m_gamma_v"), "(b) drag m γ_v (LAMMPS reading), ω = 2π"),
+                  (ax[0, 2], base & (p["drag"] == "gamma_v") & ~np.isclose(p["f"], 1.0), "(c) other ω: A against f")]
         sc = None
         for a, sel, title in panels:
             for cls, mk in CLASS_MARKERS.items():
@@ -180,10 +253,42 @@ class StripeMap(Figure):
                   title=title, yscale="log")
             if a is ax[0, 2]:
                 a.set_xscale("log", base=2)
+            for i in np.flatnonzero(sel & (p["kn"] != 1000)):  # hypothesis 3's stiff contacts
+                a.annotate(f"k_n = {p['kn'][i]:g}", (p["phi"][i], p["excursion"][i]), fontsize=5,
+                           xytext=(4, 2), textcoords="offset points")
             a.legend(fontsize=6)
         if sc is not None:
             fig[0].colorbar(sc, ax=ax[0, 2], label="Q2 (+1 bands ⊥ drive, −1 lanes ∥ drive)")
         self._draw_plateau(t.get("stripe_map"), ax[0, 3])
+        self._draw_departures(p, ax[0, 4])
+
+    @staticmethod
+    def _draw_departures(p: dict, a) -> None:
+        """(e) the points off the base plane (friction, drag strength, box size and shape, length): Q2 (mean ±
+        seed spread) beside the base point they depart from (same F0, ω, φ; grey bar: its seeds' mean ± spread)."""
+        off = np.flatnonzero(~p["base"].astype(bool))
+        if off.size == 0:
+            return
+        labels = []
+        for x, i in enumerate(off):
+            parts = [f"F0={p['F0'][i]:g} f={p['f'][i]:g} φ={p['phi'][i]:g}"]
+            parts += [f"μ={p['mu'][i]:g}"] if p["mu"][i] != 1 else []
+            parts += [f"γ_v={p['gamma_small'][i]:g}"] if p["gamma_small"][i] not in (50.0, 26.18) else []
+            parts += [f"N={p['N'][i]:g}"] if p["N"][i] != 2500 else []
+            parts += [f"box {p['aspect'][i]:g}:1"] if p["aspect"][i] != 1 else []
+            parts += [f"{p['target'][i]:g} cycles"] if p["target"][i] != 5000 else []
+            labels.append("\n".join(parts))
+            ref = np.flatnonzero(p["base"].astype(bool) & (p["F0"] == p["F0"][i]) & np.isclose(p["f"], p["f"][i])
+                                 & (p["phi"] == p["phi"][i]) & (p["drag"] == p["drag"][i]) & (p["kn"] == p["kn"][i]))
+            for j in ref:
+                err = 0.0 if not np.isfinite(p["Q2_std"][j]) else p["Q2_std"][j]
+                a.bar(x, 2 * err, bottom=p["Q2_mean"][j] - err, width=0.6, color="0.85", zorder=0)
+                a.hlines(p["Q2_mean"][j], x - 0.3, x + 0.3, color="0.5")
+            mk = CLASS_MARKERS.get(str(p["class"][i]), "*")
+            a.errorbar(x, p["Q2_mean"][i], yerr=np.nan_to_num(p["Q2_std"][i]), fmt=mk, color="C3", ms=6)
+        a.set_xticks(range(off.size), labels, fontsize=4.5, rotation=90)
+        a.axhline(0, color="k", lw=0.5)
+        a.set(ylabel="Q2 (mean ± seed spread)", title="(e) off the base plane (grey: base point)")
 
     @staticmethod
     def _draw_plateau(r: dict | None, a) -> None:
@@ -205,7 +310,8 @@ class StripeMap(Figure):
             a.semilogy(f0[~ended], cyc[~ended], "^", color=col, mfc="none")
         a.set(xlabel="F0", ylabel="end of the A(n) plateau [cycles]",
               title="(d) plateau end (open: not ended in the run)")
-        a.legend(fontsize=6)
+        if phis.size:
+            a.legend(fontsize=6)
 
     def _snapshot_grid(self, rows: list[dict]) -> None:
         """renders/stripe-map/snapshots.png: the last frame of a representative run of each class found (the run
