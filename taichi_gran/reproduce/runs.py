@@ -102,9 +102,12 @@ STRIPE_MAP_RUNS = [
     # a 2:1 box (long along the drive, where bands are modulated) and N = 10^4 (L = 122 d)
     Runs("stripe_map", "stripe_map/box_2to1", {"drive.F0": [75, 100], "system.phi": [0.80], "system.aspect": [2.0]}),
     Runs("stripe_map", "stripe_map/n10000", {"drive.F0": [75, 100], "system.phi": [0.80], "system.n": [10000]}),
-    # seeds 2 and 3 where the first seed demixes (isotropic domains at F0 >= 75, phi >= 0.75 in the first pass)
+    # seeds 2 and 3 where the first seed demixes (isotropic domains at F0 >= 75, phi >= 0.75 in the first pass);
+    # phi = 0.80 first (its band lean, Q2 = 0.15-0.20, is what another seed could overturn)
     Runs("stripe_map", "stripe_map/omega_2pi_seeds", {"drive.F0": [75, 100, 150, 200],
-                                                      "system.phi": [0.75, 0.775, 0.80], "system.seed": [2, 3]}),
+                                                      "system.phi": [0.80], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/omega_2pi_seeds_phi", {"drive.F0": [75, 100, 150, 200],
+                                                          "system.phi": [0.75, 0.775], "system.seed": [2, 3]}),
     # added in the third pass: the band-like micro-order of omega = 8 pi and 16 pi (Q2 up to 0.37, slab anisotropy
     # up to +0.31) tested as issue 17 asks: seeds 2 and 3, then at the best point (omega = 16 pi, phi = 0.80,
     # F0 = 250) friction mu = 0.3, drag gamma_v = 10 (at the same F0: twice the excursion; and at F0 = 125: the same
