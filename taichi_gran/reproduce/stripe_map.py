@@ -235,14 +235,16 @@ class StripeMap(Figure):
         panels = [(ax[0, 0], base & (p["drag"] == "gamma_v") & np.isclose(p["f"], 1.0),
                    "(a) γ_v on every disk, ω = 2π"),
                   (ax[0, 1], base & (p["drag"] == "m_gamma_v"), "(b) drag m γ_v (LAMMPS reading), ω = 2π"),
-                  (ax[0, 2], base & (p["drag"] == "gamma_v") & ~np.isclose(p["f"], 1.0), "(c) other ω: A against f")]
+                  (ax[0, 2], base & (p["drag"] == "gamma_v") & ~np.isclose(p["f"], 1.0),
+                   "(c) other ω: A against f (φ = 0.70 … 0.80 left to right)")]
         sc = None
         for a, sel, title in panels:
             for cls, mk in CLASS_MARKERS.items():
                 s = sel & (p["class"] == cls)
                 if not np.any(s):
                     continue
-                x = p["phi"][s] if a is not ax[0, 2] else p["f"][s]
+                # (c): the φ of a frequency side by side, 0.70 … 0.80 from left to right (factor 2^(±0.1))
+                x = p["phi"][s] if a is not ax[0, 2] else p["f"][s] * 2.0 ** (2 * (p["phi"][s] - 0.75))
                 if cls in ("absorbing", OVERLAP_LIMIT, FAILED):  # no pattern to colour by its Q2
                     a.scatter(x, p["excursion"][s], c="k" if cls == "absorbing" else "0.6", marker=mk, s=40,
                               linewidths=1.0, label=cls)
@@ -265,30 +267,39 @@ class StripeMap(Figure):
     @staticmethod
     def _draw_departures(p: dict, a) -> None:
         """(e) the points off the base plane (friction, drag strength, box size and shape, length): Q2 (mean ±
-        seed spread) beside the base point they depart from (same F0, ω, φ; grey bar: its seeds' mean ± spread)."""
+        seed spread) beside the base point they depart from — same f, φ, drag reading and k_n, and the same F0 or
+        the same excursion within 2 % (grey bar: its seeds' mean ± spread). Points without a pattern (absorbing,
+        overlap limit, failed) are drawn at their class's marker in black or grey."""
         off = np.flatnonzero(~p["base"].astype(bool))
         if off.size == 0:
             return
+        base = p["base"].astype(bool)
         labels = []
-        for x, i in enumerate(off):
-            parts = [f"F0={p['F0'][i]:g} f={p['f'][i]:g} φ={p['phi'][i]:g}"]
-            parts += [f"μ={p['mu'][i]:g}"] if p["mu"][i] != 1 else []
-            parts += [f"γ_v={p['gamma_small'][i]:g}"] if p["gamma_small"][i] not in (50.0, 26.18) else []
-            parts += [f"N={p['N'][i]:g}"] if p["N"][i] != 2500 else []
+        for y, i in enumerate(off):
+            parts = [f"F0 = {p['F0'][i]:g}, f = {p['f'][i]:g}, φ = {p['phi'][i]:g}"]
+            parts += [f"μ = {p['mu'][i]:g}"] if p["mu"][i] != 1 else []
+            parts += [f"γ_v = {p['gamma_small'][i]:g}"] if p["gamma_small"][i] not in (50.0, 26.18) else []
+            parts += [f"N = {p['N'][i]:g}"] if p["N"][i] != 2500 else []
             parts += [f"box {p['aspect'][i]:g}:1"] if p["aspect"][i] != 1 else []
             parts += [f"{p['target'][i]:g} cycles"] if p["target"][i] != 5000 else []
-            labels.append("\n".join(parts))
-            ref = np.flatnonzero(p["base"].astype(bool) & (p["F0"] == p["F0"][i]) & np.isclose(p["f"], p["f"][i])
-                                 & (p["phi"] == p["phi"][i]) & (p["drag"] == p["drag"][i]) & (p["kn"] == p["kn"][i]))
+            labels.append(", ".join(parts) + f" (n = {p['seeds'][i]:g})")
+            same = (base & np.isclose(p["f"], p["f"][i]) & (p["phi"] == p["phi"][i]) & (p["drag"] == p["drag"][i])
+                    & (p["kn"] == p["kn"][i]))
+            ref = np.flatnonzero(same & ((p["F0"] == p["F0"][i]) | np.isclose(p["excursion"], p["excursion"][i],
+                                                                                rtol=0.02)))
             for j in ref:
                 err = 0.0 if not np.isfinite(p["Q2_std"][j]) else p["Q2_std"][j]
-                a.bar(x, 2 * err, bottom=p["Q2_mean"][j] - err, width=0.6, color="0.85", zorder=0)
-                a.hlines(p["Q2_mean"][j], x - 0.3, x + 0.3, color="0.5")
-            mk = CLASS_MARKERS.get(str(p["class"][i]), "*")
-            a.errorbar(x, p["Q2_mean"][i], yerr=np.nan_to_num(p["Q2_std"][i]), fmt=mk, color="C3", ms=6)
-        a.set_xticks(range(off.size), labels, fontsize=4.5, rotation=90)
-        a.axhline(0, color="k", lw=0.5)
-        a.set(ylabel="Q2 (mean ± seed spread)", title="(e) off the base plane (grey: base point)")
+                a.barh(y, 2 * err, left=p["Q2_mean"][j] - err, height=0.6, color="0.85", zorder=0)
+                a.vlines(p["Q2_mean"][j], y - 0.3, y + 0.3, color="0.5")
+            cls = str(p["class"][i])
+            mk = CLASS_MARKERS.get(cls, "*")
+            if cls in ("absorbing", OVERLAP_LIMIT, FAILED):
+                a.plot(p["Q2_mean"][i], y, mk, color="k" if cls == "absorbing" else "0.5", ms=6)
+            else:
+                a.errorbar(p["Q2_mean"][i], y, xerr=np.nan_to_num(p["Q2_std"][i]), fmt=mk, color="C3", ms=6)
+        a.set_yticks(range(off.size), labels, fontsize=5)
+        a.axvline(0, color="k", lw=0.5)
+        a.set(xlabel="Q2 (mean ± seed spread)", title="(e) off the base plane (grey: the base point)")
 
     @staticmethod
     def _draw_plateau(r: dict | None, a) -> None:
