@@ -4,7 +4,9 @@ Reads sweep folders whose runs differ only in ``integration.dt`` and the seed (m
 ``docs/dt-frontier.md`` for the commands), and for every system, observable and Δt reports the mean over seeds,
 the seed-to-seed standard deviation σ, and the change from Δt = 0.001 in units of σ (σ of the reference Δt):
 an observable's **frontier** is the largest Δt whose change stays within 2σ, with every smaller Δt also within.
-It also gives the z-score of the change against its standard error √(σ₁²/n₁ + σ₂²/n₂) (stricter with many seeds)
+It also gives the z-score of the change against its standard error √(σ₁²/n₁ + σ₂²/n₂) (stricter with many seeds),
+the largest relative change of one seed's value (the same seed starts from the same packing, so this paired change
+is free of the seed spread)
 and the cost, cycles per wall-second of one run on one core (from the sweeps' steps/s; the runs shared the
 2 cores with one other run). With ``--json``, the systems of an existing JSON that none of the folders holds are
 kept (run files are not committed; the JSON is), so the table grows across sessions.
@@ -84,6 +86,7 @@ def collect(folders) -> list[dict]:
             seen.add(key)
             system = f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}"
             obs = observables(p)
+            obs["_seed"] = sc["system"]["seed"]
             obs["_cycles_per_s"] = rates.get(p.name, float("nan")) * sc["integration"]["dt"] * sc["drive"]["omega"] / (2 * math.pi)
             groups[system][sc["integration"]["dt"]].append(obs)
     report = []
@@ -108,6 +111,11 @@ def collect(folders) -> list[dict]:
                     e["change_in_sd"] = abs(v.mean() - rv.mean()) / sd_ref if sd_ref > 0 else float("inf")
                     se = math.sqrt(rv.var(ddof=1) / rv.size + (v.var(ddof=1) / v.size if v.size > 1 else 0.0))
                     e["z"] = abs(v.mean() - rv.mean()) / se if se > 0 else float("inf")
+                    # the same seed starts from the same packing: the largest change of one seed's value
+                    paired = [(r[obs], q[obs]) for r in rows for q in ref if q["_seed"] == r["_seed"]]
+                    if paired and dt != REF_DT:
+                        e["paired_max_rel_change"] = max(abs(a - b) / abs(b) if b else float("inf")
+                                                         for a, b in paired)
                 report.append(e)
     return report
 
@@ -149,7 +157,9 @@ def markdown(report, front) -> str:
             elif dt == REF_DT:
                 cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} (n = {e['seeds']})")
             else:
-                cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} ({e['change_in_sd']:.1f} σ, z = {e['z']:.1f})")
+                paired = e.get("paired_max_rel_change")
+                cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} ({e['change_in_sd']:.1f} σ, z = {e['z']:.1f}"
+                             + (f", paired ≤ {100 * paired:.2g} %" if paired is not None else "") + ")")
         lines.append(f"| {system} | {obs} | " + " | ".join(cells) + f" | {front[system][obs]:g} |")
     costs = {}
     for e in report:
