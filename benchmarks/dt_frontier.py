@@ -70,15 +70,19 @@ def collect(folders) -> list[dict]:
     rates = _rates(folders)
     groups: dict[tuple, dict[float, list[dict]]] = defaultdict(lambda: defaultdict(list))
     seen = set()
+    failed: dict[tuple, int] = defaultdict(int)
     for folder in folders:
         for p in sorted(Path(folder).glob("*.h5")):
             try:
                 run = read_run(p, load_frames=False)
             except RunFileError:  # being written (an older writer holds HDF5's lock) or damaged
                 continue
-            if run.status != "complete":
-                continue
             sc = yaml.safe_load(run.scene_yaml)
+            if run.status != "complete":  # a Δt at which a seed stops (e.g. on the speed guard) is past the frontier
+                if run.status.startswith("failed"):
+                    failed[(f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}",
+                            sc["integration"]["dt"])] += 1
+                continue
             key = (sc["name"].split("__")[0], sc["system"]["phi"], sc["drive"]["F0"], sc["integration"]["dt"],
                    sc["system"]["seed"])
             if key in seen:  # the same seed in two folders must not shrink σ
@@ -98,7 +102,7 @@ def collect(folders) -> list[dict]:
             for obs in (k for k in rows[0] if not k.startswith("_")):
                 vals = [r[obs] for r in rows]
                 e = {"system": system, "dt": dt, "observable": obs, "values": vals, "seeds": len(vals),
-                     "cycles_per_s": cost}
+                     "failed_runs": failed.get((system, dt), 0), "cycles_per_s": cost}
                 if obs == "class":
                     e["same_as_reference"] = ref is not None and set(vals) == {r[obs] for r in ref}
                     report.append(e)
@@ -132,7 +136,7 @@ def frontiers(report: list[dict]) -> dict[str, dict[str, float]]:
             if e["dt"] == REF_DT:
                 continue
             ok = e.get("same_as_reference") if obs == "class" else e.get("change_in_sd", math.inf) <= 2
-            if not ok:
+            if not ok or e.get("failed_runs", 0):
                 break
             best = e["dt"]
         out[system][obs] = best
@@ -151,15 +155,19 @@ def markdown(report, front) -> str:
             e = es.get(dt)
             if e is None:
                 cells.append("")
-            elif obs == "class":
-                cells.append("/".join(sorted(set(e["values"]))) + f" (n = {e['seeds']})"
-                             + ("" if dt == REF_DT or e["same_as_reference"] else " ≠"))
+                continue
+            stopped = (f"**{e['failed_runs']} of {e['failed_runs'] + e['seeds']} seeds stopped**; "
+                       if e.get("failed_runs") else "")
+            if obs == "class":
+                text = ("/".join(sorted(set(e["values"]))) + f" (n = {e['seeds']})"
+                        + ("" if dt == REF_DT or e["same_as_reference"] else " ≠"))
             elif dt == REF_DT:
-                cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} (n = {e['seeds']})")
+                text = f"{e['mean']:.3g} ± {e['sd']:.2g} (n = {e['seeds']})"
             else:
                 paired = e.get("paired_max_rel_change")
-                cells.append(f"{e['mean']:.3g} ± {e['sd']:.2g} ({e['change_in_sd']:.1f} σ, z = {e['z']:.1f}"
-                             + (f", paired ≤ {100 * paired:.2g} %" if paired is not None else "") + ")")
+                text = (f"{e['mean']:.3g} ± {e['sd']:.2g} ({e['change_in_sd']:.1f} σ, z = {e['z']:.1f}"
+                        + (f", paired ≤ {100 * paired:.2g} %" if paired is not None else "") + ")")
+            cells.append(stopped + text)
         lines.append(f"| {system} | {obs} | " + " | ".join(cells) + f" | {front[system][obs]:g} |")
     costs = {}
     for e in report:
@@ -182,9 +190,13 @@ def figure(report, path: Path) -> None:
     from matplotlib.figure import Figure
 
     systems = sorted({e["system"] for e in report})
-    fig = Figure(figsize=(5.2 * len(systems), 4.0), layout="constrained")
+    ncols = min(3, len(systems))
+    nrows = -(-len(systems) // ncols)
+    fig = Figure(figsize=(5.2 * ncols, 4.0 * nrows), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(systems), squeeze=False)[0]
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    for ax in axes[len(systems):]:
+        ax.set_axis_off()
     for ax, system in zip(axes, systems):
         obs_names = sorted({e["observable"] for e in report if e["system"] == system and e["observable"] != "class"})
         for k, obs in enumerate(obs_names):

@@ -8,8 +8,9 @@ from .scene import Scene, SceneError, radius_range
 from .state import sphere_mass
 
 
-#: The largest Δt at which the paper's observables were checked against Δt = 0.001 (docs/dt-frontier.md).
-VALIDATED_DT = 0.004
+#: The largest Δt at which the paper's observables were checked against Δt = 0.001 and stayed within 2σ of the
+#: seed spread, on the systems of claims 1-6 with Table 1's contacts (k_n = 1000; docs/dt-frontier.md): 0.008.
+VALIDATED_DT = 0.008
 
 
 class DtNotValidated(UserWarning):

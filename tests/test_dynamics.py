@@ -192,8 +192,8 @@ def test_unstable_dt_refused_with_clear_message():
 
 
 def test_stable_dt_above_the_validated_one_warns_and_runs():
-    """Δt = 0.01 is stable here (0.63 × the limit): it runs without blowing up, with a warning that names the
-    frontier table instead of calling it unstable."""
+    """Δt = 0.01 is stable here (0.63 × the limit) and above the validated 0.008: it runs without blowing up, with
+    a warning that names the frontier table instead of calling it unstable."""
     from taichi_gran.stability import DtNotValidated
 
     _, scene = lammps_scene("mu1", dt=0.01)
