@@ -304,12 +304,13 @@ class StripeMap(Figure):
     @staticmethod
     def _draw_plateau(r: dict | None, a) -> None:
         """(d) claim 4: where the quasi-plateau of A(n) ends, against F0, one line per φ (ω = 2π, γ_v on every
-        disk); a run whose plateau outlasts it is drawn at its length with an open marker (a lower bound)."""
+        disk, Table 1's k_n and μ, N = 2500, a square box); a run whose plateau outlasts it is drawn at its length with an open marker (a lower bound)."""
         from matplotlib import colormaps
 
         if r is None or "plateau_end" not in r:
             return
-        sel = (r["drag"] == "gamma_v") & np.isclose(r["f"], 1.0) & np.isfinite(r["plateau_A"])
+        sel = (r["drag"] == "gamma_v") & np.isclose(r["f"], 1.0) & np.isfinite(r["plateau_A"]) & (r["kn"] == 1000) \
+            & (r["mu"] == 1) & (r["N"] == 2500) & np.isclose(r["Lx"], r["Ly"])
         phis = np.unique(r["phi"][sel])
         for k, ph in enumerate(phis):
             col = colormaps["viridis"](k / max(len(phis) - 1, 1))
