@@ -78,17 +78,16 @@ def collect(folders) -> list[dict]:
             except RunFileError:  # being written (an older writer holds HDF5's lock) or damaged
                 continue
             sc = yaml.safe_load(run.scene_yaml)
+            system = f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}"
             if run.status != "complete":  # a Δt at which a seed stops (e.g. on the speed guard) is past the frontier
                 if run.status.startswith("failed"):
-                    failed[(f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}",
-                            sc["integration"]["dt"])] += 1
+                    failed[(system, sc["integration"]["dt"])] += 1
                 continue
             key = (sc["name"].split("__")[0], sc["system"]["phi"], sc["drive"]["F0"], sc["integration"]["dt"],
                    sc["system"]["seed"])
             if key in seen:  # the same seed in two folders must not shrink σ
                 continue
             seen.add(key)
-            system = f"{sc['name'].split('__')[0]}: phi = {sc['system']['phi']:g}, F0 = {sc['drive']['F0']:g}"
             obs = observables(p)
             obs["_seed"] = sc["system"]["seed"]
             obs["_cycles_per_s"] = rates.get(p.name, float("nan")) * sc["integration"]["dt"] * sc["drive"]["omega"] / (2 * math.pi)

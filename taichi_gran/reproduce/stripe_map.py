@@ -14,6 +14,7 @@ X of :func:`taichi_gran.skin.drive_excursion`), the variable of Wysocki & Löwen
 """
 from __future__ import annotations
 
+import json
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -125,11 +126,15 @@ def point_key(row: dict) -> tuple:
                  round(float(row["Ly"]) / float(row["Lx"]), 3) if k == "aspect" else row[k] for k in POINT_COLUMNS)
 
 
+#: the small disk's drag of the two base readings: γ_v = 50 on every disk, or 50 m (LAMMPS's mass-scaled reading)
+BASE_DRAGS = (50.0, 26.18)
+
+
 def is_base_point(row: dict) -> bool:
-    """A point of the map's base plane (panels a-c): μ = 1, N = 2500, a square box, 5000 cycles, the drag
-    γ_v = 50 on every disk or 50 m (its LAMMPS reading); any k_n (the stiff points are labelled)."""
+    """A point of the map's base plane (panels a-c): μ = 1, N = 2500, a square box, 5000 cycles, a drag of
+    :data:`BASE_DRAGS`; any k_n (the stiff points are labelled)."""
     return (float(row["mu"]) == 1.0 and int(row["N"]) == 2500 and math.isclose(float(row["Lx"]), float(row["Ly"]))
-            and int(row["target"]) == 5000 and float(row["gamma_small"]) in (50.0, 26.18))
+            and int(row["target"]) == 5000 and float(row["gamma_small"]) in BASE_DRAGS)
 
 
 def carried_rows(previous: Path, present: set[tuple[str, str]], quick: bool) -> tuple[list[dict], list[str]]:
@@ -144,8 +149,6 @@ def carried_rows(previous: Path, present: set[tuple[str, str]], quick: bool) -> 
     summary = previous.parent / "summary.json"
     if quick or not previous.exists() or not summary.exists():
         return [], []
-    import json
-
     if json.loads(summary.read_text()).get("quick", True):
         return [], []
     table = read_table(previous)
@@ -187,6 +190,9 @@ class StripeMap(Figure):
         columns = list(rows[0]) if rows else list(earlier[0]) if earlier else []
         rows += [{k: r.get(k, float("nan")) for k in columns} for r in earlier]
         rows.sort(key=lambda r: (r["series"], r["file"]))
+        for r in rows:  # the plateau panel and the point table select by it
+            r["base"] = int(is_base_point(r))
+        columns += [] if "base" in columns else ["base"]
         cols = {k: np.asarray([r[k] for r in rows]) for k in columns}
         points = defaultdict(list)
         for r in rows:
@@ -205,7 +211,7 @@ class StripeMap(Figure):
                       "target"):
                 pt[k].append(rs[0][k])
             pt["aspect"].append(round(float(rs[0]["Ly"]) / float(rs[0]["Lx"]), 3))
-            pt["base"].append(int(is_base_point(rs[0])))
+            pt["base"].append(rs[0]["base"])
             pt["seeds"].append(len(rs))
             pt["min_cycles"].append(min(r["cycles"] for r in rs))
             pt["class"].append(cls)
@@ -221,7 +227,7 @@ class StripeMap(Figure):
                 "unfinished_runs": int(sum(1 for r in rows if r["cycles"] < r["target"]))}
         info["plateau"] = {f"F0={r['F0']:g},phi={r['phi']:g},seed={r['seed']}": {
             "level": r["plateau_A"], "end": r["plateau_end"], "cycles": r["cycles"], "A_end": r["A_end"]}
-            for r in rows if r["drag"] == "gamma_v" and math.isclose(r["f"], 1.0) and is_base_point(r)}
+            for r in rows if r["drag"] == "gamma_v" and math.isclose(r["f"], 1.0) and r["base"]}
         self._snapshot_grid([r for r in rows if r["source"] == "run file"])
         return {"stripe_map": cols, "points": {k: np.asarray(v) for k, v in pt.items()}}, info
 
@@ -278,7 +284,7 @@ class StripeMap(Figure):
         for y, i in enumerate(off):
             parts = [f"F0 = {p['F0'][i]:g}, f = {p['f'][i]:g}, φ = {p['phi'][i]:g}"]
             parts += [f"μ = {p['mu'][i]:g}"] if p["mu"][i] != 1 else []
-            parts += [f"γ_v = {p['gamma_small'][i]:g}"] if p["gamma_small"][i] not in (50.0, 26.18) else []
+            parts += [f"γ_v = {p['gamma_small'][i]:g}"] if p["gamma_small"][i] not in BASE_DRAGS else []
             parts += [f"N = {p['N'][i]:g}"] if p["N"][i] != 2500 else []
             parts += [f"box {p['aspect'][i]:g}:1"] if p["aspect"][i] != 1 else []
             parts += [f"{p['target'][i]:g} cycles"] if p["target"][i] != 5000 else []
@@ -304,13 +310,14 @@ class StripeMap(Figure):
     @staticmethod
     def _draw_plateau(r: dict | None, a) -> None:
         """(d) claim 4: where the quasi-plateau of A(n) ends, against F0, one line per φ (ω = 2π, γ_v on every
-        disk, Table 1's k_n and μ, N = 2500, a square box); a run whose plateau outlasts it is drawn at its length with an open marker (a lower bound)."""
+        disk, a base point with Table 1's k_n); a run whose plateau outlasts it is drawn at its length with an
+        open marker (a lower bound)."""
         from matplotlib import colormaps
 
         if r is None or "plateau_end" not in r:
             return
         sel = (r["drag"] == "gamma_v") & np.isclose(r["f"], 1.0) & np.isfinite(r["plateau_A"]) & (r["kn"] == 1000) \
-            & (r["mu"] == 1) & (r["N"] == 2500) & np.isclose(r["Lx"], r["Ly"])
+            & r["base"].astype(bool)
         phis = np.unique(r["phi"][sel])
         for k, ph in enumerate(phis):
             col = colormaps["viridis"](k / max(len(phis) - 1, 1))
