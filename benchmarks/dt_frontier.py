@@ -28,6 +28,7 @@ import yaml
 from taichi_gran.analysis import Activity, StroboscopicMSD, read_run
 from taichi_gran.errors import RunFileError
 from taichi_gran.analysis.demixing import DemixingOrder, classify
+from taichi_gran.reproduce.phi_star import TAU_THRESHOLDS, first_below
 
 REF_DT = 0.001
 MSD_LAGS = (1, 10, 100)  # cycles
@@ -50,6 +51,11 @@ def observables(path: Path) -> dict[str, float]:
     if lags:
         msd = StroboscopicMSD().compute(run.frames, n_min=n // 2, lags=lags)
         out.update({f"Δ_s²(m = {m})": float(v) for m, v in zip(msd.lags, msd.msd)})
+    # τ of Fig. 10 (the first cycle with A(τ) below each threshold of the φ* scan); NaN where the run never falls
+    # that far (an active run: there is no τ to compare)
+    for thr in TAU_THRESHOLDS:
+        tau, reached = first_below(a, thr)
+        out[f"τ (A = {thr:g})"] = tau if reached else float("nan")
     out["class"] = classify(dm, float(np.mean(a[-max(10, n // 10):])))
     return out
 
@@ -107,15 +113,22 @@ def collect(folders) -> list[dict]:
                     report.append(e)
                     continue
                 v = np.asarray(vals, float)
+                if np.isnan(v).all():  # τ of a run that stays active: no value at this Δt
+                    continue
+                e["not_reached"] = int(np.isnan(v).sum())  # τ: seeds still active at the run's end
+                v = v[~np.isnan(v)]
                 e.update(mean=float(v.mean()), sd=float(v.std(ddof=1)) if v.size > 1 else float("nan"))
                 if ref is not None:
                     rv = np.asarray([r[obs] for r in ref], float)
+                    rv = rv[~np.isnan(rv)]
                     sd_ref = rv.std(ddof=1) if rv.size > 1 else float("nan")
-                    e["change_in_sd"] = abs(v.mean() - rv.mean()) / sd_ref if sd_ref > 0 else float("inf")
+                    change = abs(v.mean() - rv.mean())  # an integer τ can be the same in every seed: σ = 0
+                    e["change_in_sd"] = change / sd_ref if sd_ref > 0 else (0.0 if change == 0 else float("inf"))
                     se = math.sqrt(rv.var(ddof=1) / rv.size + (v.var(ddof=1) / v.size if v.size > 1 else 0.0))
-                    e["z"] = abs(v.mean() - rv.mean()) / se if se > 0 else float("inf")
+                    e["z"] = change / se if se > 0 else (0.0 if change == 0 else float("inf"))
                     # the same seed starts from the same packing: the largest change of one seed's value
-                    paired = [(r[obs], q[obs]) for r in rows for q in ref if q["_seed"] == r["_seed"]]
+                    paired = [(r[obs], q[obs]) for r in rows for q in ref
+                              if q["_seed"] == r["_seed"] and not (np.isnan(r[obs]) or np.isnan(q[obs]))]
                     if paired and dt != REF_DT:
                         e["paired_max_rel_change"] = max(abs(a - b) / abs(b) if b else float("inf")
                                                          for a, b in paired)
@@ -135,7 +148,7 @@ def frontiers(report: list[dict]) -> dict[str, dict[str, float]]:
             if e["dt"] == REF_DT:
                 continue
             ok = e.get("same_as_reference") if obs == "class" else e.get("change_in_sd", math.inf) <= 2
-            if not ok or e.get("failed_runs", 0):
+            if not ok or e.get("failed_runs", 0) or e.get("not_reached", 0):
                 break
             best = e["dt"]
         out[system][obs] = best
@@ -157,6 +170,8 @@ def markdown(report, front) -> str:
                 continue
             stopped = (f"**{e['failed_runs']} of {e['failed_runs'] + e['seeds']} seeds stopped**; "
                        if e.get("failed_runs") else "")
+            if e.get("not_reached"):
+                stopped += f"**{e['not_reached']} of {e['seeds']} seeds never fell that far**; "
             if obs == "class":
                 text = ("/".join(sorted(set(e["values"]))) + f" (n = {e['seeds']})"
                         + ("" if dt == REF_DT or e["same_as_reference"] else " ≠"))

@@ -22,7 +22,7 @@ def initial_state(scene: Scene) -> State:
     if ini["source"] != "packing" and not Path(ini["path"]).is_file():
         raise SceneError(f"initial.path = {ini['path']!r}: no such file (initial.source is '{ini['source']}')")
     if ini["source"] == "packing":
-        from .packing import make_packing
+        from .packing import remembered_packing
 
         n = sysc["n"]
         counts = [int(math.floor(n * s["fraction"] + 0.5)) for s in species]
@@ -39,7 +39,7 @@ def initial_state(scene: Scene) -> State:
             lx = math.sqrt(area / sysc["aspect"])
             box = (lx, area / lx)
         check_box(box, cutoff, scene)
-        x = make_packing(radius, box, seed=sysc["seed"], overlap_tol=ini["overlap_tol"])
+        x = remembered_packing(radius, box, seed=sysc["seed"], overlap_tol=ini["overlap_tol"])
         image = np.zeros((n, 2), np.int64)
         v = np.zeros((n, 2))
         w = np.zeros(n)

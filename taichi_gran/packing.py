@@ -29,6 +29,7 @@ __all__ = [
     "packing_fraction",
     "max_overlap",
     "make_packing",
+    "remembered_packing",
     "PHI_JAMMING",
     "wrap_positions",
     "pairs_within",
@@ -488,6 +489,28 @@ def make_packing(
         if excess > _RETRY_DPHI + 0.25 / math.sqrt(n):
             break
     raise _failure(best, status == "time", attempt + 1, phi, tol, max_seconds)
+
+
+#: How many packings :func:`remembered_packing` keeps per process (one N = 10⁴ packing is 160 kB).
+REMEMBERED_PACKINGS = 8
+_remembered: dict[tuple, np.ndarray] = {}
+
+
+def remembered_packing(radius: ArrayLike, box: Sequence[float], seed: int, overlap_tol: float = 1e-3) -> np.ndarray:
+    """:func:`make_packing`, made once per process for each of the last :data:`REMEMBERED_PACKINGS` inputs.
+
+    A sweep over Δt, F0 or ω at one φ and seed starts every run from the same packing; a Dask worker that runs
+    several of its points compresses it once (seconds at N = 2500, ~0.5 s at the tests' N = 80). ``make_packing``
+    is deterministic, so a remembered packing has the same bits as a new one. Returns a copy.
+    """
+    r = np.ascontiguousarray(radius, dtype=np.float64)
+    key = (r.tobytes(), tuple(float(v) for v in box), int(seed), float(overlap_tol))
+    if key not in _remembered:
+        x = make_packing(r, box, seed=seed, overlap_tol=overlap_tol)
+        if len(_remembered) >= REMEMBERED_PACKINGS:
+            _remembered.pop(next(iter(_remembered)))  # the oldest
+        _remembered[key] = x
+    return _remembered[key].copy()
 
 
 def _attempt(rs, bs, phi, target, rng, slow, deadline):

@@ -108,6 +108,27 @@ def test_deterministic_for_a_seed():
     assert not np.allclose(a, c)
 
 
+def test_a_remembered_packing_has_the_bits_of_a_new_one_and_is_made_once(monkeypatch):
+    """A sweep's runs at one φ and seed share the packing: same bits as make_packing, made once, handed out as a
+    copy (a caller that moves its disks does not move the next run's), and the oldest forgotten beyond the limit."""
+    import taichi_gran.packing as P
+
+    radius, _ = bidisperse_radii(60)
+    box = box_for_phi(radius, 0.80)
+    calls = []
+    monkeypatch.setattr(P, "make_packing", lambda *a, **k: calls.append(k["seed"]) or make_packing(*a, **k))
+    monkeypatch.setattr(P, "_remembered", {})
+    monkeypatch.setattr(P, "REMEMBERED_PACKINGS", 2)
+    a = P.remembered_packing(radius, box, seed=7)
+    a[:] = 0.0
+    b = P.remembered_packing(radius, box, seed=7)
+    assert calls == [7] and b.tobytes() == make_packing(radius, box, seed=7).tobytes()
+    for seed in range(8, 8 + P.REMEMBERED_PACKINGS):
+        P.remembered_packing(radius, box, seed=seed)
+    P.remembered_packing(radius, box, seed=7)  # forgotten: made again
+    assert calls.count(7) == 2 and len(P._remembered) == P.REMEMBERED_PACKINGS
+
+
 @pytest.mark.parametrize("aspect", [0.25, 3.0])
 def test_rectangular_box(aspect):
     radius, _ = bidisperse_radii(400)

@@ -120,6 +120,13 @@ STRIPE_MAP_RUNS = [
                                                        "drive.F0": [200, 250], "system.phi": [0.70]}),
     Runs("stripe_map", "stripe_map/omega_pi_phi070", {"drive.omega": [_PI], "drive.F0": [50, 100, 150],
                                                       "system.phi": [0.70]}),
+    # added in the fourth pass: seeds 2 and 3 at the other points whose first seed leans towards bands
+    # (Q2 >= 0.15 at phi = 0.80: omega = pi at F0 = 50 and 100, the m gamma_v drag at F0 = 50 and 100)
+    Runs("stripe_map", "stripe_map/omega_pi_seeds", {"drive.omega": [_PI], "drive.F0": [50, 100],
+                                                     "system.phi": [0.80], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/mass_drag_seeds", {"species.small.drag": [26.18], "species.large.drag": [71.84],
+                                                      "drive.F0": [50, 100], "system.phi": [0.80],
+                                                      "system.seed": [2, 3]}),
     # hypothesis 3: excursions beyond the overlap limit of k_n = 1000 (A = 1.3 d and 1.9 d at omega = 2 pi) with
     # k_n = 10 F0 and dt = 0.004 (1000/k_n)^(1/2) rounded down to a whole number of steps a period, a departure
     # from Table 1 (k_n = 1000)
@@ -208,10 +215,14 @@ def ensure_single(scene: Scene, path: Path, progress: bool = False) -> Path:
     return path
 
 
+#: The settings ``--quick`` drops: its runs are QUICK_CYCLES long on QUICK_N disks, and one seed per series (a
+#: smoke run of the same code path; the seed replicas of the searches would only repeat it).
+QUICK_DROPS = ("output.cycles", "system.n", "system.seed")
+
+
 def spec_settings(spec: Runs, quick: bool) -> dict:
-    """The sweep settings of ``spec``; ``--quick`` drops a swept ``output.cycles`` and ``system.n`` (its runs are
-    QUICK_CYCLES long, on QUICK_N disks)."""
-    return {k: v for k, v in spec.settings.items() if not (quick and k in ("output.cycles", "system.n"))}
+    """The sweep settings of ``spec``; ``--quick`` drops those of :data:`QUICK_DROPS`."""
+    return {k: v for k, v in spec.settings.items() if not (quick and k in QUICK_DROPS)}
 
 
 def run_paths(spec: Runs, out: Path, quick: bool) -> tuple[Scene, list[tuple[str, Scene, Path]]]:

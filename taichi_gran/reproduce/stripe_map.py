@@ -264,7 +264,8 @@ class StripeMap(Figure):
             for i in np.flatnonzero(sel & (p["kn"] != 1000)):  # hypothesis 3's stiff contacts
                 a.annotate(f"k_n = {p['kn'][i]:g}", (p["phi"][i], p["excursion"][i]), fontsize=5,
                            xytext=(4, 2), textcoords="offset points")
-            a.legend(fontsize=6)
+            if a.get_legend_handles_labels()[0]:  # a panel can be empty (e.g. in --quick)
+                a.legend(fontsize=6)
         if sc is not None:
             fig[0].colorbar(sc, ax=ax[0, 2], label="Q2 (+1 bands ⊥ drive, −1 lanes ∥ drive)")
         self._draw_plateau(t.get("stripe_map"), ax[0, 3])
