@@ -32,6 +32,7 @@ from taichi_gran.reproduce.phi_star import TAU_THRESHOLDS, first_below
 
 REF_DT = 0.001
 MSD_LAGS = (1, 10, 100)  # cycles
+TAU_NAMES = {f"τ (A = {thr:g})": thr for thr in TAU_THRESHOLDS}
 
 
 def observables(path: Path) -> dict[str, float]:
@@ -52,10 +53,11 @@ def observables(path: Path) -> dict[str, float]:
         msd = StroboscopicMSD().compute(run.frames, n_min=n // 2, lags=lags)
         out.update({f"Δ_s²(m = {m})": float(v) for m, v in zip(msd.lags, msd.msd)})
     # τ of Fig. 10 (the first cycle with A(τ) below each threshold of the φ* scan); NaN where the run never falls
-    # that far (an active run: there is no τ to compare)
-    for thr in TAU_THRESHOLDS:
+    # that far. Only systems that end below the threshold at Δt = 0.001 are compared (collect): in an active run
+    # A dips below it by chance.
+    for name, thr in TAU_NAMES.items():
         tau, reached = first_below(a, thr)
-        out[f"τ (A = {thr:g})"] = tau if reached else float("nan")
+        out[name] = tau if reached else float("nan")
     out["class"] = classify(dm, float(np.mean(a[-max(10, n // 10):])))
     return out
 
@@ -113,8 +115,9 @@ def collect(folders) -> list[dict]:
                     report.append(e)
                     continue
                 v = np.asarray(vals, float)
-                if np.isnan(v).all():  # τ of a run that stays active: no value at this Δt
-                    continue
+                if obs in TAU_NAMES and (ref is None or np.mean([r["A late (last 20 %)"] for r in ref]) > TAU_NAMES[obs]
+                                         or np.isnan(v).all()):
+                    continue  # the system stays active at Δt = 0.001 (or never falls this far): no τ to compare
                 e["not_reached"] = int(np.isnan(v).sum())  # τ: seeds still active at the run's end
                 v = v[~np.isnan(v)]
                 e.update(mean=float(v.mean()), sd=float(v.std(ddof=1)) if v.size > 1 else float("nan"))

@@ -127,6 +127,9 @@ STRIPE_MAP_RUNS = [
     Runs("stripe_map", "stripe_map/mass_drag_seeds", {"species.small.drag": [26.18], "species.large.drag": [71.84],
                                                       "drive.F0": [50, 100], "system.phi": [0.80],
                                                       "system.seed": [2, 3]}),
+    # seeds 2 and 3 at the lane-like points of omega = 2 pi (phi = 0.70: Q2 = -0.17 and -0.31, slab -0.40 and -0.50)
+    Runs("stripe_map", "stripe_map/omega_2pi_lane_seeds", {"drive.F0": [150, 200], "system.phi": [0.70],
+                                                           "system.seed": [2, 3]}),
     # hypothesis 3: excursions beyond the overlap limit of k_n = 1000 (A = 1.3 d and 1.9 d at omega = 2 pi) with
     # k_n = 10 F0 and dt = 0.004 (1000/k_n)^(1/2) rounded down to a whole number of steps a period, a departure
     # from Table 1 (k_n = 1000)
