@@ -218,9 +218,8 @@ def ensure_single(scene: Scene, path: Path, progress: bool = False) -> Path:
     return path
 
 
-#: The settings ``--quick`` drops: its runs are QUICK_CYCLES long on QUICK_N disks, and one seed per series (a
-#: smoke run of the same code path; the seed replicas of the searches would only repeat it).
-QUICK_DROPS = ("output.cycles", "system.n", "system.seed")
+#: The settings ``--quick`` drops: its runs are QUICK_CYCLES long on QUICK_N disks.
+QUICK_DROPS = ("output.cycles", "system.n")
 
 
 def spec_settings(spec: Runs, quick: bool) -> dict:

@@ -216,9 +216,11 @@ class StripeMap(Figure):
             pt["min_cycles"].append(min(r["cycles"] for r in rs))
             pt["class"].append(cls)
             pt["seed_classes"].append("/".join(r["class"] for r in rs))
+            # the measures of the seeds that ran (a seed stopped at cycle 116 has no pattern to average in)
+            ran = [r for r in rs if r["class"] not in (OVERLAP_LIMIT, FAILED)] or rs
             for m in ("a1", "Q2", "peak", "slab_anisotropy", "ell_over_L"):
-                pt[f"{m}_mean"].append(float(np.mean([r[m] for r in rs])))
-            pt["Q2_std"].append(float(np.std([r["Q2"] for r in rs], ddof=1)) if len(rs) > 1 else float("nan"))
+                pt[f"{m}_mean"].append(float(np.mean([r[m] for r in ran])))
+            pt["Q2_std"].append(float(np.std([r["Q2"] for r in ran], ddof=1)) if len(ran) > 1 else float("nan"))
         counts = {c: int(sum(1 for c2 in pt["class"] if c2 == c)) for c in CLASS_MARKERS}
         info = {"runs": len(rows), "points": len(pt["class"]), "classes": counts, "not_readable_now": unread,
                 "rows_from_earlier_table": len(earlier), "earlier_rows_dropped": dropped,
