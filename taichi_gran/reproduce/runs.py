@@ -130,6 +130,20 @@ STRIPE_MAP_RUNS = [
     # seeds 2 and 3 at the lane-like points of omega = 2 pi (phi = 0.70: Q2 = -0.17 and -0.31, slab -0.40 and -0.50)
     Runs("stripe_map", "stripe_map/omega_2pi_lane_seeds", {"drive.F0": [150, 200], "system.phi": [0.70],
                                                            "system.seed": [2, 3]}),
+    # the queue for the next passes: seeds 2 and 3 at the remaining single-seed points with a pattern (issue 17's
+    # floor: >= 3 seeds wherever a point is not plainly mixed or absorbing), cheapest first
+    Runs("stripe_map", "stripe_map/omega_2pi_F50_seeds", {"drive.F0": [50], "system.phi": [0.80],
+                                                          "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/omega_4pi_seeds", {"drive.omega": [4 * _PI], "drive.F0": [100, 200, 250],
+                                                      "system.phi": [0.70, 0.75, 0.775, 0.80], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/mass_drag_seeds_phi", {"species.small.drag": [26.18],
+                                                          "species.large.drag": [71.84], "drive.F0": [50, 100],
+                                                          "system.phi": [0.75, 0.775], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/omega_pi_seeds_phi", {"drive.omega": [_PI], "drive.F0": [50, 100, 150],
+                                                         "system.phi": [0.75, 0.775], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/stiff_F0_400_seeds", {"drive.F0": [400], "contact.kn": [4000.0],
+                                                         "integration.dt": [0.002], "system.phi": [0.75],
+                                                         "system.seed": [2, 3]}),
     # hypothesis 3: excursions beyond the overlap limit of k_n = 1000 (A = 1.3 d and 1.9 d at omega = 2 pi) with
     # k_n = 10 F0 and dt = 0.004 (1000/k_n)^(1/2) rounded down to a whole number of steps a period, a departure
     # from Table 1 (k_n = 1000)
