@@ -100,43 +100,58 @@ def collect(folders) -> list[dict]:
             obs["_seed"] = sc["system"]["seed"]
             obs["_cycles_per_s"] = rates.get(p.name, float("nan")) * sc["integration"]["dt"] * sc["drive"]["omega"] / (2 * math.pi)
             groups[system][sc["integration"]["dt"]].append(obs)
+    return compare(groups, failed)
+
+
+A_LATE = "A late (last 20 %)"
+
+
+def compare(groups: dict, failed: dict | None = None) -> list[dict]:
+    """The report from ``groups`` (system → Δt → one dict of observables per seed, with ``_seed`` and
+    ``_cycles_per_s``) and ``failed`` ((system, Δt) → seeds that stopped): one entry per system, Δt and observable."""
+    failed = failed or {}
     report = []
     for system, by_dt in groups.items():
         ref = by_dt.get(REF_DT)
         for dt in sorted(by_dt):
             rows = by_dt[dt]
-            cost = float(np.nanmedian([r["_cycles_per_s"] for r in rows]))
+            head = {"system": system, "dt": dt, "seeds": len(rows), "failed_runs": failed.get((system, dt), 0),
+                    "cycles_per_s": float(np.nanmedian([r["_cycles_per_s"] for r in rows]))}
             for obs in (k for k in rows[0] if not k.startswith("_")):
-                vals = [r[obs] for r in rows]
-                e = {"system": system, "dt": dt, "observable": obs, "values": vals, "seeds": len(vals),
-                     "failed_runs": failed.get((system, dt), 0), "cycles_per_s": cost}
-                if obs == "class":
-                    e["same_as_reference"] = ref is not None and set(vals) == {r[obs] for r in ref}
-                    report.append(e)
-                    continue
-                v = np.asarray(vals, float)
-                if obs in TAU_NAMES and (ref is None or np.mean([r["A late (last 20 %)"] for r in ref]) > TAU_NAMES[obs]
-                                         or np.isnan(v).all()):
-                    continue  # the system stays active at Δt = 0.001 (or never falls this far): no τ to compare
-                e["not_reached"] = int(np.isnan(v).sum())  # τ: seeds still active at the run's end
-                v = v[~np.isnan(v)]
-                e.update(mean=float(v.mean()), sd=float(v.std(ddof=1)) if v.size > 1 else float("nan"))
-                if ref is not None:
-                    rv = np.asarray([r[obs] for r in ref], float)
-                    rv = rv[~np.isnan(rv)]
-                    sd_ref = rv.std(ddof=1) if rv.size > 1 else float("nan")
-                    change = abs(v.mean() - rv.mean())  # an integer τ can be the same in every seed: σ = 0
-                    e["change_in_sd"] = change / sd_ref if sd_ref > 0 else (0.0 if change == 0 else float("inf"))
-                    se = math.sqrt(rv.var(ddof=1) / rv.size + (v.var(ddof=1) / v.size if v.size > 1 else 0.0))
-                    e["z"] = change / se if se > 0 else (0.0 if change == 0 else float("inf"))
-                    # the same seed starts from the same packing: the largest change of one seed's value
-                    paired = [(r[obs], q[obs]) for r in rows for q in ref
-                              if q["_seed"] == r["_seed"] and not (np.isnan(r[obs]) or np.isnan(q[obs]))]
-                    if paired and dt != REF_DT:
-                        e["paired_max_rel_change"] = max(abs(a - b) / abs(b) if b else float("inf")
-                                                         for a, b in paired)
-                report.append(e)
+                e = _compare_one(obs, rows, ref, dt)
+                if e is not None:
+                    report.append({**head, "observable": obs, "values": [r[obs] for r in rows], **e})
     return report
+
+
+def _compare_one(obs: str, rows: list[dict], ref: list[dict] | None, dt: float) -> dict | None:
+    """One observable at one Δt against the reference seeds ``ref``; None where there is nothing to compare
+    (τ of a system that stays active at Δt = 0.001)."""
+    if obs == "class":
+        return {"same_as_reference": ref is not None and {r[obs] for r in rows} == {r[obs] for r in ref}}
+    v = np.asarray([r[obs] for r in rows], float)
+    e = {}
+    if obs in TAU_NAMES:
+        if ref is None or np.mean([r[A_LATE] for r in ref]) > TAU_NAMES[obs] or np.isnan(v).all():
+            return None
+        e["not_reached"] = int(np.isnan(v).sum())  # seeds still above the threshold at the run's end
+        v = v[~np.isnan(v)]
+    e.update(mean=float(v.mean()), sd=float(v.std(ddof=1)) if v.size > 1 else float("nan"))
+    if ref is None:
+        return e
+    rv = np.asarray([r[obs] for r in ref], float)
+    rv = rv[~np.isnan(rv)]
+    sd_ref = rv.std(ddof=1) if rv.size > 1 else float("nan")
+    change = abs(v.mean() - rv.mean())  # an integer τ can be the same in every seed: σ = 0
+    e["change_in_sd"] = change / sd_ref if sd_ref > 0 else (0.0 if change == 0 else float("inf"))
+    se = math.sqrt(rv.var(ddof=1) / rv.size + (v.var(ddof=1) / v.size if v.size > 1 else 0.0))
+    e["z"] = change / se if se > 0 else (0.0 if change == 0 else float("inf"))
+    # the same seed starts from the same packing: the largest change of one seed's value
+    paired = [(r[obs], q[obs]) for r in rows for q in ref
+              if q["_seed"] == r["_seed"] and not (np.isnan(r[obs]) or np.isnan(q[obs]))]
+    if paired and dt != REF_DT:
+        e["paired_max_rel_change"] = max(abs(a - b) / abs(b) if b else float("inf") for a, b in paired)
+    return e
 
 
 def frontiers(report: list[dict]) -> dict[str, dict[str, float]]:

@@ -497,7 +497,7 @@ _remembered: dict[tuple, np.ndarray] = {}
 
 
 def remembered_packing(radius: ArrayLike, box: Sequence[float], seed: int, overlap_tol: float = 1e-3) -> np.ndarray:
-    """:func:`make_packing`, made once per process for each of the last :data:`REMEMBERED_PACKINGS` inputs.
+    """:func:`make_packing`, made once per process for each of the :data:`REMEMBERED_PACKINGS` inputs used last.
 
     A sweep over Δt, F0 or ω at one φ and seed starts every run from the same packing; a Dask worker that runs
     several of its points compresses it once (seconds at N = 2500, ~0.5 s at the tests' N = 80). ``make_packing``
@@ -505,12 +505,13 @@ def remembered_packing(radius: ArrayLike, box: Sequence[float], seed: int, overl
     """
     r = np.ascontiguousarray(radius, dtype=np.float64)
     key = (r.tobytes(), tuple(float(v) for v in box), int(seed), float(overlap_tol))
-    if key not in _remembered:
+    x = _remembered.pop(key, None)  # re-inserted below: the dict's order is the order of last use
+    if x is None:
         x = make_packing(r, box, seed=seed, overlap_tol=overlap_tol)
         if len(_remembered) >= REMEMBERED_PACKINGS:
-            _remembered.pop(next(iter(_remembered)))  # the oldest
-        _remembered[key] = x
-    return _remembered[key].copy()
+            _remembered.pop(next(iter(_remembered)))  # the least recently used
+    _remembered[key] = x
+    return x.copy()
 
 
 def _attempt(rs, bs, phi, target, rng, slow, deadline):

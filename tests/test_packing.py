@@ -110,7 +110,8 @@ def test_deterministic_for_a_seed():
 
 def test_a_remembered_packing_has_the_bits_of_a_new_one_and_is_made_once(monkeypatch):
     """A sweep's runs at one φ and seed share the packing: same bits as make_packing, made once, handed out as a
-    copy (a caller that moves its disks does not move the next run's), and the oldest forgotten beyond the limit."""
+    copy (a caller that moves its disks does not move the next run's), and the least recently used forgotten beyond
+    the limit."""
     import taichi_gran.packing as P
 
     radius, _ = bidisperse_radii(60)
@@ -123,10 +124,12 @@ def test_a_remembered_packing_has_the_bits_of_a_new_one_and_is_made_once(monkeyp
     a[:] = 0.0
     b = P.remembered_packing(radius, box, seed=7)
     assert calls == [7] and b.tobytes() == make_packing(radius, box, seed=7).tobytes()
-    for seed in range(8, 8 + P.REMEMBERED_PACKINGS):
-        P.remembered_packing(radius, box, seed=seed)
-    P.remembered_packing(radius, box, seed=7)  # forgotten: made again
-    assert calls.count(7) == 2 and len(P._remembered) == P.REMEMBERED_PACKINGS
+    P.remembered_packing(radius, box, seed=8)
+    P.remembered_packing(radius, box, seed=7)  # used last: kept when the next one comes
+    P.remembered_packing(radius, box, seed=9)  # forgets 8, the least recently used
+    P.remembered_packing(radius, box, seed=7)
+    P.remembered_packing(radius, box, seed=8)  # forgotten: made again
+    assert calls == [7, 8, 9, 8] and len(P._remembered) == P.REMEMBERED_PACKINGS
 
 
 @pytest.mark.parametrize("aspect", [0.25, 3.0])

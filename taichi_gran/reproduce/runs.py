@@ -134,8 +134,11 @@ STRIPE_MAP_RUNS = [
     # floor: >= 3 seeds wherever a point is not plainly mixed or absorbing), cheapest first
     Runs("stripe_map", "stripe_map/omega_2pi_F50_seeds", {"drive.F0": [50], "system.phi": [0.80],
                                                           "system.seed": [2, 3]}),
-    Runs("stripe_map", "stripe_map/omega_4pi_seeds", {"drive.omega": [4 * _PI], "drive.F0": [100, 200, 250],
-                                                      "system.phi": [0.70, 0.75, 0.775, 0.80], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/omega_4pi_seeds", {"drive.omega": [4 * _PI], "drive.F0": [200, 250],
+                                                      "system.phi": [0.75, 0.775, 0.80], "system.seed": [2, 3]}),
+    *[Runs("stripe_map", f"stripe_map/omega_4pi_seeds_F{f0}", {"drive.omega": [4 * _PI], "drive.F0": [f0],
+                                                               "system.phi": [phi], "system.seed": [2, 3]})
+      for f0, phi in ((100, 0.80), (250, 0.70))],
     Runs("stripe_map", "stripe_map/mass_drag_seeds_phi", {"species.small.drag": [26.18],
                                                           "species.large.drag": [71.84], "drive.F0": [50, 100],
                                                           "system.phi": [0.75, 0.775], "system.seed": [2, 3]}),
