@@ -80,17 +80,22 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         fs = -(kt * xi_new)
         if ti.static(friction == 2):
             fs = -(kt * xi_new + meff * gamma_t * vtr)
-        fsmag = ti.sqrt(fs.dot(fs))
+        fs2 = fs.dot(fs)
         fn = mu * ti.abs(ccel * r)
-        if fsmag > fn:
-            if shrmag2 != 0.0:
-                if ti.static(friction == 2):
-                    xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
+        # LAMMPS caps where sqrt(fs²) > fn. Far below the cap (fs² < fn² (1 − 10⁻¹²): sqrt(fs²) < fn by ~10⁴ ulp,
+        # beyond any rounding) that is false, so the sqrt is only taken near or on the cap: the same decision
+        # and the same bits, one sqrt fewer for almost every contact. NaN fails both tests, as in LAMMPS.
+        if fs2 > (fn * fn) * (1.0 - 1e-12):
+            fsmag = ti.sqrt(fs2)
+            if fsmag > fn:
+                if shrmag2 != 0.0:
+                    if ti.static(friction == 2):
+                        xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
+                    else:
+                        xi_new = (fn / fsmag) * xi_new
+                    fs = fs * (fn / fsmag)
                 else:
-                    xi_new = (fn / fsmag) * xi_new
-                fs = fs * (fn / fsmag)
-            else:
-                fs = vec2(0.0, 0.0)
+                    fs = vec2(0.0, 0.0)
         tor3 = rinv * (d[0] * fs[1] - d[1] * fs[0])
     force = vec2(d[0] * ccel + fs[0], d[1] * ccel + fs[1])
     return force, tor3, xi_new

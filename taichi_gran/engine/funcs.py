@@ -7,6 +7,8 @@ switches) and works on a particle range lo ≤ i < hi, so the split structure ru
 code per thread. Errors go to the stats block at offset ``sb`` (:mod:`.status`). The step
 order is LAMMPS's ``Verlet`` with ``fix nve/sphere`` (``docs/force-law.md``).
 """
+from typing import Any, NamedTuple
+
 import taichi as ti
 
 from .contacts import ContactLaw, pair_force, plate_force
@@ -17,6 +19,20 @@ from .status import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPE
 from .views import EXPLICIT_EULER, VELOCITY_VERLET, present
 
 vec2 = ti.math.vec2
+
+
+class TouchingPair(NamedTuple):
+    """One touching pair of :func:`pair_forces`' second pass, between its force law and its sums."""
+
+    i: Any  #: owner
+    e: Any  #: list entry
+    j: Any  #: partner
+    ri: Any  #: R_i
+    rj: Any  #: R_j
+    rsq: Any  #: r² = del·del
+    F: Any  #: force on i (−F on j)
+    tor3: Any  #: τ_z per unit radius
+    hist: Any  #: the updated history ξ
 
 
 @ti.func
@@ -50,7 +66,7 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
     1. over the candidate entries ``pairs.candidates[lo·capacity .. cand_end)`` (the list
        entries that can touch, :func:`~taichi_gran.engine.neighbours.gather_candidates`): the
        minimum-image distance; each is written to the end of a compact list of touching pairs
-       (``pairs.touching``: owner i and entry e; ``pairs.touching_del``: del), whose end only
+       (``pairs.touching``: owner i, entry e and partner j; ``pairs.touching_del``: del), whose end only
        advances when the pair touches, so there is no branch. The history of a pair that does
        not touch is zeroed (LAMMPS).
     2. over the touching pairs: the pair law, +F on i and −F on j.
@@ -77,42 +93,75 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
         radsum = p.radius[i] + p.radius[j]
         rsq = d.dot(d)
         touch = rsq < radsum * radsum
-        pairs.touching[2 * end] = i
-        pairs.touching[2 * end + 1] = e
+        pairs.touching[3 * end] = i
+        pairs.touching[3 * end + 1] = e
+        pairs.touching[3 * end + 2] = j
         pairs.touching_del[2 * end] = d[0]
         pairs.touching_del[2 * end + 1] = d[1]
         if ti.static(terms.friction):
-            nl.hist[2 * e] = ti.select(touch, nl.hist[2 * e], 0.0)
-            nl.hist[2 * e + 1] = ti.select(touch, nl.hist[2 * e + 1], 0.0)
+            # the history moves to the compact list and is zeroed in the table: a pair that does not touch
+            # keeps 0 (LAMMPS), one that does gets its updated history back in pass 2. Stores only: a
+            # select(touch, ξ, 0) stored in place is compiled into a branch on touch, mispredicted about
+            # every other entry
+            pairs.touching_hist[2 * end] = nl.hist[2 * e]
+            pairs.touching_hist[2 * end + 1] = nl.hist[2 * e + 1]
+            nl.hist[2 * e] = 0.0
+            nl.hist[2 * e + 1] = 0.0
         end += ti.cast(touch, ti.i32)
-    for c in range(start, end):
-        i = pairs.touching[2 * c]
-        e = pairs.touching[2 * c + 1]
-        j = nl.partner[e]
-        d = vec2(pairs.touching_del[2 * c], pairs.touching_del[2 * c + 1])
-        rsq = d.dot(d)  # the same operations as in pass 1: the same bits
-        ri = p.radius[i]
-        rj = p.radius[j]
-        hist = vec2(nl.hist[2 * e], nl.hist[2 * e + 1])
-        F, tor3, hist = pair_force(d, rsq, vec2(p.v[2 * i], p.v[2 * i + 1]), vec2(p.v[2 * j], p.v[2 * j + 1]),
-                                   p.w[i], p.w[j], ri, rj, nl.meff[e], hist, law, update_history, terms.friction)
-        p.f[2 * i] = p.f[2 * i] + F[0]
-        p.f[2 * i + 1] = p.f[2 * i + 1] + F[1]
-        if ti.static(terms.friction):
-            p.tq[i] = p.tq[i] - ri * tor3
-            nl.hist[2 * e] = hist[0]
-            nl.hist[2 * e + 1] = hist[1]
-        if ti.static(present(spill)):
-            if j >= hi:  # another thread owns j: into this thread's spill buffer
-                react(j, F, rj * tor3, spill.f, spill.tq, spill_base, terms)
-            else:
-                react(j, F, rj * tor3, p.f, p.tq, 0, terms)
+    # two touching pairs per iteration: their force laws are independent chains of ~100 dependent operations
+    # (two sqrt, two divisions), so computing them side by side lets the core overlap them; the forces are
+    # then added in list order, so every sum is the same as one pair at a time
+    for q in range((end - start) // 2):
+        c = start + 2 * q
+        a = contact_force(c, p, nl, pairs, law, update_history, terms)
+        b = contact_force(c + 1, p, nl, pairs, law, update_history, terms)
+        apply_contact(a, p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
+        apply_contact(b, p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
+    if (end - start) % 2 == 1:
+        a = contact_force(end - 1, p, nl, pairs, law, update_history, terms)
+        apply_contact(a, p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
+
+
+@ti.func
+def contact_force(c, p: ti.template(), nl: ti.template(), pairs: ti.template(), law: ti.template(),
+                  update_history: ti.template(), terms: ti.template()):
+    """The pair law for touching pair c of :func:`pair_forces`' compact list, as a :class:`TouchingPair`."""
+    i = pairs.touching[3 * c]
+    e = pairs.touching[3 * c + 1]
+    j = pairs.touching[3 * c + 2]  # stored, not nl.partner[e]: one dependent load fewer before v_j
+    d = vec2(pairs.touching_del[2 * c], pairs.touching_del[2 * c + 1])
+    rsq = d.dot(d)  # the same operations as in pass 1: the same bits
+    hist = vec2(pairs.touching_hist[2 * c], pairs.touching_hist[2 * c + 1])
+    ri = p.radius[i]
+    rj = p.radius[j]
+    F, tor3, hist = pair_force(d, rsq, vec2(p.v[2 * i], p.v[2 * i + 1]), vec2(p.v[2 * j], p.v[2 * j + 1]),
+                               p.w[i], p.w[j], ri, rj, nl.meff[e], hist, law, update_history, terms.friction)
+    return TouchingPair(i=i, e=e, j=j, ri=ri, rj=rj, rsq=rsq, F=F, tor3=tor3, hist=hist)
+
+
+@ti.func
+def apply_contact(c: ti.template(), p: ti.template(), nl: ti.template(), stats: ti.template(), sb, hi, step, max_ovl,
+                  terms: ti.template(), spill: ti.template(), spill_base):
+    """+F on i and −F on j (or into the spill buffer), the torques and the history of one touching pair
+    ``c`` (a :class:`TouchingPair`); records an overlap beyond the limit."""
+    i, e, j, ri, rj, rsq, F, tor3, hist = c
+    p.f[2 * i] = p.f[2 * i] + F[0]
+    p.f[2 * i + 1] = p.f[2 * i + 1] + F[1]
+    if ti.static(terms.friction):
+        p.tq[i] = p.tq[i] - ri * tor3
+        nl.hist[2 * e] = hist[0]
+        nl.hist[2 * e + 1] = hist[1]
+    if ti.static(present(spill)):
+        if j >= hi:  # another thread owns j: into this thread's spill buffer
+            react(j, F, rj * tor3, spill.f, spill.tq, spill_base, terms)
         else:
             react(j, F, rj * tor3, p.f, p.tq, 0, terms)
-        # overlap δ > max_ovl·min(R): r < radsum − max_ovl·min(R), tested without a sqrt
-        lim = ri + rj - max_ovl * ti.min(ri, rj)
-        if rsq < lim * lim:
-            record_error(stats, sb, ERR_OVERLAP, step, i)
+    else:
+        react(j, F, rj * tor3, p.f, p.tq, 0, terms)
+    # overlap δ > max_ovl·min(R): r < radsum − max_ovl·min(R), tested without a sqrt
+    lim = ri + rj - max_ovl * ti.min(ri, rj)
+    if rsq < lim * lim:
+        record_error(stats, sb, ERR_OVERLAP, step, i)
 
 
 @ti.func
@@ -133,8 +182,11 @@ def external_force_on(i, p: ti.template(), m: ti.template(), fy, update_history:
             p.plate_hist[2 * i] = h[0]
             p.plate_hist[2 * i + 1] = h[1]
     if ti.static(terms.drive):
-        if m.driven[i]:
-            p.f[2 * i + 1] = p.f[2 * i + 1] + fy
+        # fy·1 on the driven, fy·0 = ±0 on the passive disks, instead of a branch on the species, which the
+        # spatial sort leaves in random order (mispredicted about every other particle; a select of two floats
+        # is compiled into the same branch). The same bits: f starts from +0 and only gains sums, which in
+        # round-to-nearest are never −0, and f ± 0 = f for every other f
+        p.f[2 * i + 1] = p.f[2 * i + 1] + fy * ti.cast(m.driven[i], float)
 
 
 @ti.func

@@ -96,8 +96,9 @@ class PairScratch(NamedTuple):
 
     candidates: Any  #: (2·N·capacity) (owner, entry) of the entries within the candidate skin
     x_at_gather: Any  #: (2N) positions when the candidates were gathered
-    touching: Any  #: (2·N·capacity) (owner, entry) of the touching pairs of this step
+    touching: Any  #: (3·N·capacity) (owner, entry, partner) of the touching pairs of this step
     touching_del: Any  #: (2·N·capacity) their del = x_i − x_j
+    touching_hist: Any  #: (2·N·capacity) their history ξ before this step's increment
 
 
 class Tracers(NamedTuple):
