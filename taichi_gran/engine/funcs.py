@@ -136,7 +136,7 @@ def contact_force(c, p: ti.template(), nl: ti.template(), pairs: ti.template(), 
     rj = p.radius[j]
     F, tor3, hist = pair_force(d, rsq, vec2(p.v[2 * i], p.v[2 * i + 1]), vec2(p.v[2 * j], p.v[2 * j + 1]),
                                p.w[i], p.w[j], ri, rj, nl.meff[e], hist, law, update_history, terms.friction)
-    return TouchingPair(i=i, e=e, j=j, ri=ri, rj=rj, rsq=rsq, F=F, tor3=tor3, hist=hist)
+    return ti.static(TouchingPair(i=i, e=e, j=j, ri=ri, rj=rj, rsq=rsq, F=F, tor3=tor3, hist=hist))
 
 
 @ti.func
