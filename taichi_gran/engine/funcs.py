@@ -165,20 +165,22 @@ def apply_contact(c: ti.template(), p: ti.template(), nl: ti.template(), stats: 
 
 
 @ti.func
-def external_force_on(i, p: ti.template(), m: ti.template(), fy, update_history: ti.template(),
-                      terms: ti.template()):
-    """Add drag −γ_v v, plate friction and the drive ``fy`` to particle i, in LAMMPS's fix order."""
+def external_force_value(i, f: vec2, v: vec2, p: ti.template(), m: ti.template(), fy,
+                         update_history: ti.template(), terms: ti.template()) -> vec2:
+    """f + drag −γ_v v + plate friction + the drive ``fy`` for particle i at velocity v, in LAMMPS's fix
+    order (the plate history is updated in place)."""
+    fx = f[0]
+    f_y = f[1]
     if ti.static(terms.drag):
-        p.f[2 * i] = p.f[2 * i] - (m.drag[i] * p.v[2 * i])
-        p.f[2 * i + 1] = p.f[2 * i + 1] - (m.drag[i] * p.v[2 * i + 1])
+        fx = fx - (m.drag[i] * v[0])
+        f_y = f_y - (m.drag[i] * v[1])
     if ti.static(terms.plate):
         if m.plate_on[i]:
             kt, gamma_t, mu, g, dt = plate_law(m)
-            fs, h = plate_force(vec2(p.v[2 * i], p.v[2 * i + 1]), p.mass[i],
-                                vec2(p.plate_hist[2 * i], p.plate_hist[2 * i + 1]), kt, gamma_t, mu, g, dt,
-                                update_history)
-            p.f[2 * i] = p.f[2 * i] + fs[0]
-            p.f[2 * i + 1] = p.f[2 * i + 1] + fs[1]
+            fs, h = plate_force(v, p.mass[i], vec2(p.plate_hist[2 * i], p.plate_hist[2 * i + 1]), kt, gamma_t, mu,
+                                g, dt, update_history)
+            fx = fx + fs[0]
+            f_y = f_y + fs[1]
             p.plate_hist[2 * i] = h[0]
             p.plate_hist[2 * i + 1] = h[1]
     if ti.static(terms.drive):
@@ -186,33 +188,86 @@ def external_force_on(i, p: ti.template(), m: ti.template(), fy, update_history:
         # spatial sort leaves in random order (mispredicted about every other particle; a select of two floats
         # is compiled into the same branch). The same bits: f starts from +0 and only gains sums, which in
         # round-to-nearest are never −0, and f ± 0 = f for every other f
-        p.f[2 * i + 1] = p.f[2 * i + 1] + fy * ti.cast(m.driven[i], float)
+        f_y = f_y + fy * ti.cast(m.driven[i], float)
+    return vec2(fx, f_y)
+
+
+@ti.func
+def external_force_on(i, p: ti.template(), m: ti.template(), fy, update_history: ti.template(),
+                      terms: ti.template()):
+    """Add drag −γ_v v, plate friction and the drive ``fy`` to particle i's force in place."""
+    f = external_force_value(i, vec2(p.f[2 * i], p.f[2 * i + 1]), vec2(p.v[2 * i], p.v[2 * i + 1]), p, m, fy,
+                             update_history, terms)
+    p.f[2 * i] = f[0]
+    p.f[2 * i + 1] = f[1]
+
+
+@ti.func
+def kick_drift_value(x: vec2, v: vec2, w, f: vec2, tq, half_dt_over_m, half_dt_over_I, dt, terms: ti.template()):
+    """First kick and drift of one particle: the new (x, v, ω).
+
+    ``terms.integrator``: VELOCITY_VERLET (half kick, drift), SEMI_IMPLICIT_EULER (full kick,
+    drift with the new velocity) or EXPLICIT_EULER (drift with the old velocity, full kick).
+    """
+    kick = 1.0 if ti.static(terms.integrator == VELOCITY_VERLET) else 2.0
+    xn = x
+    if ti.static(terms.integrator == EXPLICIT_EULER):
+        xn = vec2(x[0] + (dt * v[0]), x[1] + (dt * v[1]))
+    vn = vec2(v[0] + (kick * half_dt_over_m * f[0]), v[1] + (kick * half_dt_over_m * f[1]))
+    if ti.static(terms.integrator != EXPLICIT_EULER):
+        xn = vec2(x[0] + (dt * vn[0]), x[1] + (dt * vn[1]))
+    wn = w
+    if ti.static(terms.friction):
+        wn = w + (kick * half_dt_over_I * tq)
+    return xn, vn, wn
+
+
+@ti.func
+def spin_and_torque(i, p: ti.template(), terms: ti.template()):
+    """(ω_z, τ_z) of particle i; (0, 0) without friction, where neither is ever used."""
+    w = 0.0
+    tq = 0.0
+    if ti.static(terms.friction):
+        w = p.w[i]
+        tq = p.tq[i]
+    return w, tq
+
+
+@ti.func
+def store_motion(i, v: vec2, w, f: vec2, p: ti.template(), terms: ti.template()):
+    """Store v, ω (with friction) and f of particle i."""
+    p.v[2 * i] = v[0]
+    p.v[2 * i + 1] = v[1]
+    p.f[2 * i] = f[0]
+    p.f[2 * i + 1] = f[1]
+    if ti.static(terms.friction):
+        p.w[i] = w
+
+
+@ti.func
+def kick_drift_particle(i, v: vec2, w, f: vec2, tq, half_dt_over_m, p: ti.template(), m: ti.template(), dt,
+                        terms: ti.template()) -> vec2:
+    """:func:`kick_drift_value` on particle i from its v, ω, f, τ (in registers), stored; clears f and τ for the
+    next evaluation. Returns the new position."""
+    x, vn, wn = kick_drift_value(vec2(p.x[2 * i], p.x[2 * i + 1]), v, w, f, tq, half_dt_over_m,
+                                 m.half_dt_over_I[i] if ti.static(terms.friction) else 0.0, dt, terms)
+    p.x[2 * i] = x[0]
+    p.x[2 * i + 1] = x[1]
+    store_motion(i, vn, wn, vec2(0.0, 0.0), p, terms)
+    if ti.static(terms.friction):
+        p.tq[i] = 0.0
+    return x
 
 
 @ti.func
 def kick_drift(i, p: ti.template(), m: ti.template(), dt, terms: ti.template()):
-    """First kick and drift of particle i; clears its force and torque for the next evaluation.
-
-    ``terms.integrator``: VELOCITY_VERLET (half kick, drift), SEMI_IMPLICIT_EULER (full kick,
-    drift with the new velocity) or EXPLICIT_EULER (drift with the old velocity, full kick).
-    Returns the squared displacement since the last list build.
-    """
-    kick = 1.0 if ti.static(terms.integrator == VELOCITY_VERLET) else 2.0
-    if ti.static(terms.integrator == EXPLICIT_EULER):
-        p.x[2 * i] = p.x[2 * i] + (dt * p.v[2 * i])
-        p.x[2 * i + 1] = p.x[2 * i + 1] + (dt * p.v[2 * i + 1])
-    p.v[2 * i] = p.v[2 * i] + (kick * m.half_dt_over_m[i] * p.f[2 * i])
-    p.v[2 * i + 1] = p.v[2 * i + 1] + (kick * m.half_dt_over_m[i] * p.f[2 * i + 1])
-    if ti.static(terms.integrator != EXPLICIT_EULER):
-        p.x[2 * i] = p.x[2 * i] + (dt * p.v[2 * i])
-        p.x[2 * i + 1] = p.x[2 * i + 1] + (dt * p.v[2 * i + 1])
-    if ti.static(terms.friction):
-        p.w[i] = p.w[i] + (kick * m.half_dt_over_I[i] * p.tq[i])
-        p.tq[i] = 0.0
-    p.f[2 * i] = 0.0
-    p.f[2 * i + 1] = 0.0
-    dx = p.x[2 * i] - p.x_ref[2 * i]
-    dy = p.x[2 * i + 1] - p.x_ref[2 * i + 1]
+    """First kick and drift of particle i (:func:`kick_drift_value`) in place; clears its force and torque.
+    Returns the squared displacement since the last list build."""
+    w, tq = spin_and_torque(i, p, terms)
+    x = kick_drift_particle(i, vec2(p.v[2 * i], p.v[2 * i + 1]), w, vec2(p.f[2 * i], p.f[2 * i + 1]), tq,
+                            m.half_dt_over_m[i], p, m, dt, terms)
+    dx = x[0] - p.x_ref[2 * i]
+    dy = x[1] - p.x_ref[2 * i + 1]
     return dx * dx + dy * dy
 
 
@@ -243,13 +298,13 @@ def store_tracers(p: ti.template(), m: ti.template(), tr: ti.template(), s, lo, 
 
 
 @ti.func
-def moved_flags(i, p: ti.template(), pairs: ti.template(), lim: ti.template()) -> ti.i32:
-    """Bit 1: particle i moved more than skin/2 since the list build (rebuild the list); bit 2: more
-    than the candidate skin / 2 since the candidates were gathered (gather them again)."""
-    dx = p.x[2 * i] - p.x_ref[2 * i]
-    dy = p.x[2 * i + 1] - p.x_ref[2 * i + 1]
-    cx = p.x[2 * i] - pairs.x_at_gather[2 * i]
-    cy = p.x[2 * i + 1] - pairs.x_at_gather[2 * i + 1]
+def moved_flags(i, x: vec2, p: ti.template(), pairs: ti.template(), lim: ti.template()) -> ti.i32:
+    """Bit 1: particle i, now at x, moved more than skin/2 since the list build (rebuild the list);
+    bit 2: more than the candidate skin / 2 since the candidates were gathered (gather them again)."""
+    dx = x[0] - p.x_ref[2 * i]
+    dy = x[1] - p.x_ref[2 * i + 1]
+    cx = x[0] - pairs.x_at_gather[2 * i]
+    cy = x[1] - pairs.x_at_gather[2 * i + 1]
     return ti.cast(dx * dx + dy * dy > lim.rebuild_dr2, ti.i32) | \
         (ti.cast(cx * cx + cy * cy > lim.regather_dr2, ti.i32) << 1)
 
@@ -260,8 +315,10 @@ def kick_range(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.template(),
     """First kick and drift of particles lo ≤ i < hi; returns their :func:`moved_flags`, or-ed."""
     moved = 0
     for i in range(lo, hi):
-        kick_drift(i, p, m, lim.dt, terms)
-        moved |= moved_flags(i, p, pairs, lim)
+        w, tq = spin_and_torque(i, p, terms)
+        x = kick_drift_particle(i, vec2(p.v[2 * i], p.v[2 * i + 1]), w, vec2(p.f[2 * i], p.f[2 * i + 1]), tq,
+                                m.half_dt_over_m[i], p, m, lim.dt, terms)
+        moved |= moved_flags(i, x, p, pairs, lim)
     return moved
 
 
@@ -272,16 +329,30 @@ def advance_particles(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.temp
     blow-up checks; with ``next_kick`` also the next step's first kick and drift in the same pass
     (one sweep over the particle arrays instead of two; each particle sees the same operations
     in the same order). Returns the or-ed :func:`moved_flags` of the particles then.
+
+    Each particle's v, ω, f and τ are read once and kept in registers until they are stored: between
+    a store and the next load of an array, the compiler reloads every array's address (it cannot
+    rule out that the store changed it), so the array-at-a-time form of the same steps costs ~2×
+    the loads.
     """
     moved = 0
     for i in range(lo, hi):
-        external_force_on(i, p, m, fy, 1, terms)
-        sp2 = second_kick(i, p, m, terms)
+        v = vec2(p.v[2 * i], p.v[2 * i + 1])
+        f = external_force_value(i, vec2(p.f[2 * i], p.f[2 * i + 1]), v, p, m, fy, 1, terms)
+        hm = m.half_dt_over_m[i]
+        w, tq = spin_and_torque(i, p, terms)
+        if ti.static(terms.integrator == VELOCITY_VERLET):  # the second half kick
+            v = vec2(v[0] + (hm * f[0]), v[1] + (hm * f[1]))
+            if ti.static(terms.friction):
+                w = w + (m.half_dt_over_I[i] * tq)
+        sp2 = v[0] * v[0] + v[1] * v[1]
         if not (sp2 <= lim.vmax2):  # also true for NaN
             record_error(stats, sb, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)
         if next_kick:
-            kick_drift(i, p, m, lim.dt, terms)
-            moved |= moved_flags(i, p, pairs, lim)
+            x = kick_drift_particle(i, v, w, f, tq, hm, p, m, lim.dt, terms)
+            moved |= moved_flags(i, x, p, pairs, lim)
+        else:
+            store_motion(i, v, w, f, p, terms)
     return moved
 
 
