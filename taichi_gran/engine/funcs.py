@@ -86,11 +86,15 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
     start = lo * cap
     end = start
     for a in range(start, cand_end):
+        # every load first, then every store (after a store, each array's address is loaded again)
         i = pairs.candidates[2 * a]
         e = pairs.candidates[2 * a + 1]
         j = nl.partner[e]
         d = min_image(vec2(p.x[2 * i], p.x[2 * i + 1]) - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
         radsum = p.radius[i] + p.radius[j]
+        hist = vec2(0.0, 0.0)
+        if ti.static(terms.friction):
+            hist = vec2(nl.hist[2 * e], nl.hist[2 * e + 1])
         rsq = d.dot(d)
         touch = rsq < radsum * radsum
         pairs.touching[3 * end] = i
@@ -103,8 +107,8 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
             # keeps 0 (LAMMPS), one that does gets its updated history back in pass 2. Stores only: a
             # select(touch, ξ, 0) stored in place is compiled into a branch on touch, mispredicted about
             # every other entry
-            pairs.touching_hist[2 * end] = nl.hist[2 * e]
-            pairs.touching_hist[2 * end + 1] = nl.hist[2 * e + 1]
+            pairs.touching_hist[2 * end] = hist[0]
+            pairs.touching_hist[2 * end + 1] = hist[1]
             nl.hist[2 * e] = 0.0
             nl.hist[2 * e + 1] = 0.0
         end += ti.cast(touch, ti.i32)
