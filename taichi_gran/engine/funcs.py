@@ -87,9 +87,9 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
     end = start
     for a in range(start, cand_end):
         # every load first, then every store (after a store, each array's address is loaded again)
-        i = pairs.candidates[2 * a]
-        e = pairs.candidates[2 * a + 1]
-        j = nl.partner[e]
+        i = pairs.candidates[3 * a]
+        e = pairs.candidates[3 * a + 1]
+        j = pairs.candidates[3 * a + 2]
         d = min_image(vec2(p.x[2 * i], p.x[2 * i + 1]) - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
         radsum = p.radius[i] + p.radius[j]
         hist = vec2(0.0, 0.0)

@@ -223,7 +223,7 @@ def gather_candidates(p: ti.template(), nl: ti.template(), pairs: ti.template(),
     than cskin apart, and cannot touch before some particle has moved more than cskin/2,
     when the candidates are gathered again (``pairs.x_at_gather`` keeps the positions of this
     gather). Pairs that do not touch keep a zero history, so leaving them out changes nothing.
-    Writes (owner i, entry e) at ``pairs.candidates[2·lo·capacity ...]`` in entry order,
+    Writes (owner i, entry e, partner j) at ``pairs.candidates[3·lo·capacity ...]`` in entry order,
     branch-free; returns the end.
     """
     cap = nl.capacity
@@ -236,8 +236,9 @@ def gather_candidates(p: ti.template(), nl: ti.template(), pairs: ti.template(),
             j = nl.partner[e]
             d = min_image(xi - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
             reach = ri + p.radius[j] + cskin
-            pairs.candidates[2 * end] = i
-            pairs.candidates[2 * end + 1] = e
+            pairs.candidates[3 * end] = i
+            pairs.candidates[3 * end + 1] = e
+            pairs.candidates[3 * end + 2] = j
             end += ti.cast(d.dot(d) < reach * reach, ti.i32)
         pairs.x_at_gather[2 * i] = p.x[2 * i]
         pairs.x_at_gather[2 * i + 1] = p.x[2 * i + 1]

@@ -94,7 +94,7 @@ class Grid(NamedTuple):
 class PairScratch(NamedTuple):
     """Scratch of the serial pair loop (half list): candidates and touching pairs."""
 
-    candidates: Any  #: (2·N·capacity) (owner, entry) of the entries within the candidate skin
+    candidates: Any  #: (3·N·capacity) (owner, entry, partner) of the entries within the candidate skin
     x_at_gather: Any  #: (2N) positions when the candidates were gathered
     touching: Any  #: (3·N·capacity) (owner, entry, partner) of the touching pairs of this step
     touching_del: Any  #: (2·N·capacity) their del = x_i − x_j
