@@ -66,10 +66,12 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
     1. over the candidate entries ``pairs.candidates[lo·capacity .. cand_end)`` (the list
        entries that can touch, :func:`~taichi_gran.engine.neighbours.gather_candidates`): the
        minimum-image distance; each is written to the end of a compact list of touching pairs
-       (``pairs.touching``: owner i, entry e and partner j; ``pairs.touching_del``: del), whose end only
-       advances when the pair touches, so there is no branch. The history of a pair that does
-       not touch is zeroed (LAMMPS).
-    2. over the touching pairs: the pair law, +F on i and −F on j.
+       (``pairs.touching``: owner i, entry e and partner j; ``pairs.touching_del``: del;
+       ``pairs.touching_hist``: the history ξ), whose end only advances when the pair touches, so
+       there is no branch. The table's ξ of every candidate is zeroed, so a pair that does not
+       touch keeps 0 (LAMMPS).
+    2. over the touching pairs, two at a time: the pair law, +F on i and −F on j, and the
+       updated ξ back into the table.
 
     Every f[i] sees the same operations in the same order as in one nested loop over the
     list (serial: deterministic); entries that are not candidates do not touch and add
