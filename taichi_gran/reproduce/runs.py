@@ -142,6 +142,9 @@ STRIPE_MAP_RUNS = [
     Runs("stripe_map", "stripe_map/mass_drag_seeds_phi", {"species.small.drag": [26.18],
                                                           "species.large.drag": [71.84], "drive.F0": [50, 100],
                                                           "system.phi": [0.75, 0.775], "system.seed": [2, 3]}),
+    # the 2:1 box at the band-leaning phi = 0.80 (seed 1 carried from the first pass at 2342-2472 of 5000 cycles)
+    Runs("stripe_map", "stripe_map/box_2to1_seeds", {"drive.F0": [75, 100], "system.phi": [0.80],
+                                                     "system.aspect": [2.0], "system.seed": [2, 3]}),
     Runs("stripe_map", "stripe_map/omega_pi_seeds_phi", {"drive.omega": [_PI], "drive.F0": [50, 100, 150],
                                                          "system.phi": [0.75, 0.775], "system.seed": [2, 3]}),
     Runs("stripe_map", "stripe_map/stiff_F0_400_seeds", {"drive.F0": [400], "contact.kn": [4000.0],
