@@ -338,8 +338,8 @@ def advance_particles(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.temp
 
     Each particle's v, ω, f and τ are read once and kept in registers until they are stored: between
     a store and the next load of an array, the compiler reloads every array's address (it cannot
-    rule out that the store changed it), so the array-at-a-time form of the same steps costs ~2×
-    the loads.
+    rule out that the store changed it) and reads the value itself again. One load and one store per
+    value measured 1.08 × faster than the array-at-a-time form of the same steps.
     """
     moved = 0
     for i in range(lo, hi):
