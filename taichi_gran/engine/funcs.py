@@ -266,26 +266,43 @@ def kick_drift_particle(i, v: vec2, w, f: vec2, tq, half_dt_over_m, p: ti.templa
 
 
 @ti.func
-def kick_drift(i, p: ti.template(), m: ti.template(), dt, terms: ti.template()):
+def kick_drift(i, p: ti.template(), m: ti.template(), dt, terms: ti.template()) -> vec2:
     """First kick and drift of particle i (:func:`kick_drift_value`) in place; clears its force and torque.
-    Returns the squared displacement since the last list build."""
+    Returns its new position."""
     w, tq = spin_and_torque(i, p, terms)
-    x = kick_drift_particle(i, vec2(p.v[2 * i], p.v[2 * i + 1]), w, vec2(p.f[2 * i], p.f[2 * i + 1]), tq,
-                            m.half_dt_over_m[i], p, m, dt, terms)
+    return kick_drift_particle(i, vec2(p.v[2 * i], p.v[2 * i + 1]), w, vec2(p.f[2 * i], p.f[2 * i + 1]), tq,
+                               m.half_dt_over_m[i], p, m, dt, terms)
+
+
+@ti.func
+def displacement2(i, x: vec2, p: ti.template()):
+    """Squared displacement of particle i, now at x, since the last list build."""
     dx = x[0] - p.x_ref[2 * i]
     dy = x[1] - p.x_ref[2 * i + 1]
     return dx * dx + dy * dy
 
 
 @ti.func
-def second_kick(i, p: ti.template(), m: ti.template(), terms: ti.template()):
-    """Second half kick of particle i (velocity-Verlet only). Returns its squared speed."""
+def second_kick_value(v: vec2, w, f: vec2, tq, half_dt_over_m, m: ti.template(), i, terms: ti.template()):
+    """Second half kick of particle i from its v, ω, f, τ (velocity-Verlet only; the Euler integrators have
+    none): the new (v, ω)."""
+    vn = v
+    wn = w
     if ti.static(terms.integrator == VELOCITY_VERLET):
-        p.v[2 * i] = p.v[2 * i] + (m.half_dt_over_m[i] * p.f[2 * i])
-        p.v[2 * i + 1] = p.v[2 * i + 1] + (m.half_dt_over_m[i] * p.f[2 * i + 1])
+        vn = vec2(v[0] + (half_dt_over_m * f[0]), v[1] + (half_dt_over_m * f[1]))
         if ti.static(terms.friction):
-            p.w[i] = p.w[i] + (m.half_dt_over_I[i] * p.tq[i])
-    return p.v[2 * i] * p.v[2 * i] + p.v[2 * i + 1] * p.v[2 * i + 1]
+            wn = w + (m.half_dt_over_I[i] * tq)
+    return vn, wn
+
+
+@ti.func
+def second_kick(i, p: ti.template(), m: ti.template(), terms: ti.template()):
+    """:func:`second_kick_value` on particle i in place. Returns its squared speed."""
+    w, tq = spin_and_torque(i, p, terms)
+    f = vec2(p.f[2 * i], p.f[2 * i + 1])
+    v, w = second_kick_value(vec2(p.v[2 * i], p.v[2 * i + 1]), w, f, tq, m.half_dt_over_m[i], m, i, terms)
+    store_motion(i, v, w, f, p, terms)
+    return v[0] * v[0] + v[1] * v[1]
 
 
 @ti.func
@@ -307,11 +324,9 @@ def store_tracers(p: ti.template(), m: ti.template(), tr: ti.template(), s, lo, 
 def moved_flags(i, x: vec2, p: ti.template(), pairs: ti.template(), lim: ti.template()) -> ti.i32:
     """Bit 1: particle i, now at x, moved more than skin/2 since the list build (rebuild the list);
     bit 2: more than the candidate skin / 2 since the candidates were gathered (gather them again)."""
-    dx = x[0] - p.x_ref[2 * i]
-    dy = x[1] - p.x_ref[2 * i + 1]
     cx = x[0] - pairs.x_at_gather[2 * i]
     cy = x[1] - pairs.x_at_gather[2 * i + 1]
-    return ti.cast(dx * dx + dy * dy > lim.rebuild_dr2, ti.i32) | \
+    return ti.cast(displacement2(i, x, p) > lim.rebuild_dr2, ti.i32) | \
         (ti.cast(cx * cx + cy * cy > lim.regather_dr2, ti.i32) << 1)
 
 
@@ -321,10 +336,7 @@ def kick_range(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.template(),
     """First kick and drift of particles lo ≤ i < hi; returns their :func:`moved_flags`, or-ed."""
     moved = 0
     for i in range(lo, hi):
-        w, tq = spin_and_torque(i, p, terms)
-        x = kick_drift_particle(i, vec2(p.v[2 * i], p.v[2 * i + 1]), w, vec2(p.f[2 * i], p.f[2 * i + 1]), tq,
-                                m.half_dt_over_m[i], p, m, lim.dt, terms)
-        moved |= moved_flags(i, x, p, pairs, lim)
+        moved |= moved_flags(i, kick_drift(i, p, m, lim.dt, terms), p, pairs, lim)
     return moved
 
 
@@ -347,10 +359,7 @@ def advance_particles(lo, hi, p: ti.template(), m: ti.template(), pairs: ti.temp
         f = external_force_value(i, vec2(p.f[2 * i], p.f[2 * i + 1]), v, p, m, fy, 1, terms)
         hm = m.half_dt_over_m[i]
         w, tq = spin_and_torque(i, p, terms)
-        if ti.static(terms.integrator == VELOCITY_VERLET):  # the second half kick
-            v = vec2(v[0] + (hm * f[0]), v[1] + (hm * f[1]))
-            if ti.static(terms.friction):
-                w = w + (m.half_dt_over_I[i] * tq)
+        v, w = second_kick_value(v, w, f, tq, hm, m, i, terms)
         sp2 = v[0] * v[0] + v[1] * v[1]
         if not (sp2 <= lim.vmax2):  # also true for NaN
             record_error(stats, sb, ERR_SPEED if sp2 == sp2 else ERR_NONFINITE, step, i)

@@ -21,7 +21,7 @@ import taichi as ti
 from .base import Engine
 from .buffers import parameter_names
 from .contacts import ContactLaw, pair_force
-from .funcs import external_force_on, kick_drift, second_kick, store_tracers
+from .funcs import displacement2, external_force_on, kick_drift, second_kick, store_tracers
 from .model import box_lengths, contact_law, drive_force, max_overlap, skin, step_limits
 from .neighbours import bin_particle, carry_history, commit_list, find_partners, min_image, wrap_particle
 from .status import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, ST_ERR_PARTICLE, ST_ERR_STEP,
@@ -70,7 +70,7 @@ def step_parallel(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
         if stats[ST_ERROR] == ERR_NONE:
             if ti.static(setup):
                 stats[ST_REBUILD_PENDING] = 1
-            elif kick_drift(i, p, m, dt, terms) > rebuild_dr2:
+            elif displacement2(i, kick_drift(i, p, m, dt, terms), p) > rebuild_dr2:
                 stats[ST_REBUILD_PENDING] = 1  # every writer stores the same value
     # 2. rebuild: wrap, bin (counts), prefix sum, fill cells, full list sorted by partner
     ncell = ncx * ncy
