@@ -90,6 +90,24 @@ def test_history_table_grows_instead_of_dropping_contacts(structure, taichi_opti
     np.testing.assert_array_equal(small.state.unwrapped_positions(), ref.state.unwrapped_positions())
 
 
+@pytest.mark.parametrize("structure", [SERIAL, SPLIT])
+def test_table_exactly_full_keeps_every_partner(structure, taichi_options):
+    """A table whose capacity equals the longest list (a particle's list exactly full) gives the
+    trajectory of a roomy table bit for bit: a candidate looked at after the list is full must not
+    take the last entry's place."""
+    _, scene = lammps_scene("mu1")
+    scene = taichi_options.apply(scene).replace(engine={"structure": structure})
+    ref = Simulation(scene.replace(integration={"neighbor_capacity": 16}))
+    ref.advance(1)
+    longest = int(ref.state.nb_count.max())  # of the setup's build
+    full = Simulation(scene.replace(integration={"neighbor_capacity": longest}))
+    full.advance(1)  # a step of its own: a later overflow (and the grown table's rerun) cannot undo this build
+    assert full.state.capacity == longest
+    ref.advance(299)
+    full.advance(299)
+    np.testing.assert_array_equal(full.state.unwrapped_positions(), ref.state.unwrapped_positions())
+
+
 @FLOAT64
 def test_momentum_conserved_without_drag_and_drive(rng, taichi_options):
     """Pair forces are equal and opposite (Newton's third law applied per pair): Σ m v stays at

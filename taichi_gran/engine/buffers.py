@@ -98,7 +98,8 @@ class Buffers:
         """(Re)allocate the arrays sized by the list capacity; m_eff is derived from the list."""
         st = self.state
         size = st.nb_j.size
-        scratch = dict(new_count=np.zeros(st.n, np.int32), new_partner=np.zeros(size, np.int32),
+        # new_partner: the new list, and a spare slot at the end for the partners a full list rejects
+        scratch = dict(new_count=np.zeros(st.n, np.int32), new_partner=np.zeros(size + 1, np.int32),
                        new_hist=np.zeros(2 * size, st.dtype))
         if self.half_list:
             # m_eff of each list entry (the kernels refresh it at every rebuild)

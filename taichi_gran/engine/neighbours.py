@@ -75,8 +75,10 @@ def _consider(i, j, xi: vec2, ri, skin, cnt, p: ti.template(), nl: ti.template()
     """Partner j of owner i if |x_i − x_j| ≤ R_i + R_j + skin (and, in a half list, j > i); returns
     the new count of i's new list.
 
-    Half list: branch-free — j is always written at the next free slot (the last one once the
-    list is full: an overflowing build is discarded), and the count advances only if it belongs.
+    Half list: branch-free — j is always written at the next free slot, and the count advances only
+    if it belongs. Once the list is full, j goes to the spare slot at the end of ``new_partner``
+    instead: a list exactly as long as the table must keep its last entry (a longer one is an
+    overflow, and the build is discarded).
     Full list (``full``, the parallel structure): every j ≠ i, inserted sorted by partner, because
     the atomic binning leaves the order within a cell arbitrary and the sums must not depend on it.
     """
@@ -90,7 +92,7 @@ def _consider(i, j, xi: vec2, ri, skin, cnt, p: ti.template(), nl: ti.template()
                 _insert_sorted(i, j, cnt, nl)
             new_cnt = cnt + 1
     else:
-        nl.new_partner[i * cap + ti.min(cnt, cap - 1)] = j
+        nl.new_partner[ti.select(cnt < cap, i * cap + cnt, nl.new_partner.shape[0] - 1)] = j
         new_cnt = cnt + (ti.cast(j > i, ti.i32) & ti.cast(d.dot(d) <= cut * cut, ti.i32))
     return new_cnt
 
