@@ -75,8 +75,8 @@ class NeighbourList(NamedTuple):
     hist: Any  #: (2·N·capacity) tangential history ξ of each entry
     meff: Any  #: (N·capacity) m_eff of each entry (half list), or None (full list: formed per pair)
     new_count: Any  #: scratch of the rebuild (the new list is built here, copied back on success)
-    new_partner: Any
-    new_hist: Any
+    new_partner: Any  #: (N·capacity + 1) the new partners; the last slot takes those a full list rejects
+    new_hist: Any  #: (2·N·capacity) the new histories
     capacity: Any  #: entries per particle
 
 
