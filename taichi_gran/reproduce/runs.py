@@ -75,6 +75,13 @@ STRIPE_MAP_BEST_POINT_RUNS = [
     Runs("stripe_map", "stripe_map/best_n10000", {**_BEST, "drive.F0": [250], "system.n": [10000]}),
     Runs("stripe_map", "stripe_map/best_long", {**_BEST, "drive.F0": [250], "output.cycles": [20000],
                                                 "system.seed": [1, 2]}),
+    # the third seed of each test at the most band-like point (issue 17: >= 3 seeds wherever the order is not plain)
+    Runs("stripe_map", "stripe_map/best_box_2to1_seed3", {**_BEST, "drive.F0": [250], "system.aspect": [2.0],
+                                                          "system.seed": [3]}),
+    Runs("stripe_map", "stripe_map/best_long_seed3", {**_BEST, "drive.F0": [250], "output.cycles": [20000],
+                                                      "system.seed": [3]}),
+    Runs("stripe_map", "stripe_map/best_n10000_seeds", {**_BEST, "drive.F0": [250], "system.n": [10000],
+                                                        "system.seed": [2, 3]}),
     Runs("stripe_map", "stripe_map/omega_8pi_seeds", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
                                                       "drive.F0": [200, 250], "system.phi": [0.75, 0.775, 0.80],
                                                       "system.seed": [2, 3]}),
