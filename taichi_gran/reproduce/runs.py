@@ -82,6 +82,11 @@ STRIPE_MAP_BEST_POINT_RUNS = [
                                                       "system.seed": [3]}),
     Runs("stripe_map", "stripe_map/best_n10000_seeds", {**_BEST, "drive.F0": [250], "system.n": [10000],
                                                         "system.seed": [2, 3]}),
+    # seeds 2-3 of the two single-seed "mixed" points whose slab counts lie outside the random band
+    Runs("stripe_map", "stripe_map/mixed_slab_seeds_4pi", {"drive.omega": [4 * _PI], "drive.F0": [100],
+                                                           "system.phi": [0.75], "system.seed": [2, 3]}),
+    Runs("stripe_map", "stripe_map/mixed_slab_seeds_2pi", {"drive.F0": [100], "system.phi": [0.70],
+                                                           "system.seed": [2, 3]}),
     Runs("stripe_map", "stripe_map/omega_8pi_seeds", {"drive.omega": [8 * _PI], "integration.dt": [0.0025],
                                                       "drive.F0": [200, 250], "system.phi": [0.75, 0.775, 0.80],
                                                       "system.seed": [2, 3]}),
