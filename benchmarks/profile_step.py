@@ -43,6 +43,8 @@ while time.time() - t0 < float(sys.argv[3]):
 
 INSTR = re.compile(r"\s*(?:=>\s*)?(0x[0-9a-f]+)(?: <[^>]*>)?:\s*(.*)")
 JUMP = re.compile(r"^j\w+\s+(0x[0-9a-f]+)")
+# an instruction whose last operand (AT&T: the destination) is memory, other than a compare
+STORE = re.compile(r"^(?!cmp|test|vucomi|vcomi)\S+\s+.*,\s*-?(0x[0-9a-f]+)?\(%r\w+(,%r\w+,\d)?\)$")
 
 
 def sample(scene: str, n: int, seconds: float, workdir: Path) -> tuple[Counter, list[tuple[int, str]]]:
@@ -74,7 +76,9 @@ def sample(scene: str, n: int, seconds: float, workdir: Path) -> tuple[Counter, 
 
 
 def loops(dis: list[tuple[int, str]], samples: Counter, total: int) -> list[dict]:
-    """Every loop (backward jump) of the code with ≥ 1 % of the samples, innermost first."""
+    """Every loop (backward jump) of the code with ≥ 1 % of the samples, innermost first: stores to memory other
+    than the stack, and stack accesses (spills and reloads) counted apart. A loop with several back edges is listed
+    once per edge."""
     found = []
     for end, ins in dis:
         m = JUMP.match(ins)
@@ -88,8 +92,7 @@ def loops(dis: list[tuple[int, str]], samples: Counter, total: int) -> list[dict
         text = [i for _, i in body]
         found.append(dict(start=hex(start), end=hex(end), instructions=len(body), share=round(share, 4),
                           sqrt=sum("sqrt" in i for i in text), div=sum("div" in i for i in text),
-                          stores=sum(bool(re.search(r",\s*-?(0x[0-9a-f]+)?\(%r\w+(,%r\w+,\d)?\)$", i))
-                                     and not i.startswith(("cmp", "test", "vucomi")) for i in text),
+                          stores=sum(bool(STORE.search(i)) and "(%rsp)" not in i for i in text),
                           stack=sum("(%rsp)" in i for i in text)))
     found.sort(key=lambda d: d["instructions"])
     return found

@@ -102,7 +102,7 @@ def test_table_exactly_full_keeps_every_partner(structure, taichi_options):
     longest = int(ref.state.nb_count.max())  # of the setup's build
     full = Simulation(scene.replace(integration={"neighbor_capacity": longest}))
     full.advance(1)  # a step of its own: a later overflow (and the grown table's rerun) cannot undo this build
-    assert full.state.capacity == longest
+    assert full.state.capacity == longest and int(full.state.nb_count.max()) == longest  # (exactly full)
     ref.advance(299)
     full.advance(299)
     np.testing.assert_array_equal(full.state.unwrapped_positions(), ref.state.unwrapped_positions())
