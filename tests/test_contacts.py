@@ -176,6 +176,40 @@ def test_collision_across_periodic_boundary_equals_interior_collision(scene_fact
     assert np.any(a.angular_velocities() != [3.0, -1.0])  # friction acted
 
 
+def _drifting_contact(scene_factory, sim_factory, x0):
+    """A slow oblique collision (~500 steps) of two disks side by side along x that drift along x at ~2
+    while in contact, so that the pair straddles x = L for a while; returns, every 20 steps, the
+    velocities, unwrapped positions, number of contacts, whether the pair straddles the edge
+    (one disk wrapped, the other not) and the rebuilds so far."""
+    scene = scene_factory(box=(10.0, 10.0), contact={"kn": 10.0, "gamma_n": 0.0, "mu": 0.5})
+    sim = sim_factory([[x0, 5.0], [x0 + 1.0, 5.1]], [[2.1, 0.0], [1.9, 0.0]], [0, 0], scene, sort=False)
+    states = []
+    for _ in range(40):
+        sim.advance(20)
+        st = sim.state
+        states.append((st.velocities().copy(), st.unwrapped_positions().copy(), len(st.contact_pairs()[0]),
+                       int(st.image[0, 0] != st.image[1, 0]), sim.rebuilds))
+    return states
+
+
+@FLOAT64
+def test_contact_carried_across_the_periodic_edge_through_rebuilds(scene_factory, sim_factory):
+    """A contact that lasts while both disks cross x = L, through list rebuilds that wrap their
+    positions, gives the same motion as the same contact inside the box. The pair loop takes the
+    pair's periodic image from the candidate gather, not from rounding every step; a shift left
+    stale by a wrap would lose (or misplace) the contact by L."""
+    inside = _drifting_contact(scene_factory, sim_factory, 3.0)
+    edge = _drifting_contact(scene_factory, sim_factory, 8.9)
+    straddling = [k for k in range(1, 40) if edge[k][2] and edge[k][3] and edge[k][4] > edge[k - 1][4]]
+    assert straddling, "a rebuild must leave the touching pair straddling the edge"
+    assert sum(s[2] for s in edge) >= 15  # touching in at least 15 of the 40 samples
+    for (va, xa, ca, _, _), (vb, xb, cb, _, _) in zip(inside, edge):
+        assert ca == cb
+        np.testing.assert_allclose(vb, va, atol=1e-12)
+        np.testing.assert_allclose(xb - xa, [[5.9, 0.0], [5.9, 0.0]], atol=1e-12)
+    assert abs(edge[-1][0][0, 1]) > 0.01  # the oblique collision gave the disks y velocities
+
+
 def test_contact_history_antisymmetric_and_cleared_on_separation(scene_factory, sim_factory):
     """Swapping which particle owns the pair (internal order) negates the stored ξ and leaves
     the trajectory bit-identical; once the disks separate the history is zero."""

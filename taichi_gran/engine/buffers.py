@@ -106,7 +106,8 @@ class Buffers:
             m = st.mass
             mj = m[st.nb_j]
             scratch.update(nb_meff=(m[:, None] * mj / (m[:, None] + mj)).astype(st.dtype).reshape(-1),
-                           candidates=np.zeros(3 * size, np.int32), x_at_gather=np.zeros(2 * st.n, st.dtype),
+                           candidates=np.zeros(3 * size, np.int32),
+                           cand_geom=np.zeros(3 * size, st.dtype), x_at_gather=np.zeros(2 * st.n, st.dtype),
                            touching=np.zeros(3 * size, np.int32), touching_del=np.zeros(2 * size, st.dtype),
                            touching_hist=np.zeros(2 * size, st.dtype))
         self.add(**scratch)

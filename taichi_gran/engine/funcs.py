@@ -65,7 +65,9 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
 
     1. over the candidate entries ``pairs.candidates[lo·capacity .. cand_end)`` (the list
        entries that can touch, :func:`~taichi_gran.engine.neighbours.gather_candidates`): the
-       minimum-image distance; each is written to the end of a compact list of touching pairs
+       minimum-image distance, as x_i − x_j minus the image shift the gather stored (no rounding
+       per step), and r² against the stored (R_i + R_j)²; each is written to the end of a compact
+       list of touching pairs
        (``pairs.touching``: owner i, entry e and partner j; ``pairs.touching_del``: del;
        ``pairs.touching_hist``: the history ξ), whose end only advances when the pair touches, so
        there is no branch. The table's ξ of every candidate is zeroed, so a pair that does not
@@ -80,7 +82,6 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
     :mod:`taichi_gran.engine.split`) the reactions on partners j ≥ hi, which another thread
     owns, go to this thread's spill buffers at offset ``spill_base``; ``spill`` None: serial.
     """
-    lx, ly = box_lengths(m)
     kn, kt, gn, gt, mu, dt = contact_law(m)
     law = ti.static(ContactLaw(kn=kn, kt=kt, gamma_n=gn, gamma_t=gt, mu=mu, dt=dt))
     max_ovl = max_overlap(m)
@@ -92,13 +93,14 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
         i = pairs.candidates[3 * a]
         e = pairs.candidates[3 * a + 1]
         j = pairs.candidates[3 * a + 2]
-        d = min_image(vec2(p.x[2 * i], p.x[2 * i + 1]) - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
-        radsum = p.radius[i] + p.radius[j]
+        d = (vec2(p.x[2 * i], p.x[2 * i + 1]) - vec2(p.x[2 * j], p.x[2 * j + 1])) - \
+            vec2(pairs.cand_geom[3 * a], pairs.cand_geom[3 * a + 1])
+        cut2 = pairs.cand_geom[3 * a + 2]
         hist = vec2(0.0, 0.0)
         if ti.static(terms.friction):
             hist = vec2(nl.hist[2 * e], nl.hist[2 * e + 1])
         rsq = d.dot(d)
-        touch = rsq < radsum * radsum
+        touch = rsq < cut2
         pairs.touching[3 * end] = i
         pairs.touching[3 * end + 1] = e
         pairs.touching[3 * end + 2] = j

@@ -27,9 +27,16 @@ def grid_shape(box, cutoff):
 
 
 @ti.func
+def image_shift(d: vec2, lx, ly) -> vec2:
+    """L·round(d/L) per axis: the periodic image that :func:`min_image` removes from d (multiplies by
+    1/L: no division per pair)."""
+    return vec2(lx * ti.round(d[0] * (1.0 / lx)), ly * ti.round(d[1] * (1.0 / ly)))
+
+
+@ti.func
 def min_image(d: vec2, lx, ly) -> vec2:
-    """Minimum-image displacement in the periodic box (multiplies by 1/L: no division per pair)."""
-    return vec2(d[0] - lx * ti.round(d[0] * (1.0 / lx)), d[1] - ly * ti.round(d[1] * (1.0 / ly)))
+    """Minimum-image displacement in the periodic box."""
+    return d - image_shift(d, lx, ly)
 
 
 @ti.func
@@ -226,7 +233,13 @@ def gather_candidates(p: ti.template(), nl: ti.template(), pairs: ti.template(),
     when the candidates are gathered again (``pairs.x_at_gather`` keeps the positions of this
     gather). Pairs that do not touch keep a zero history, so leaving them out changes nothing.
     Writes (owner i, entry e, partner j) at ``pairs.candidates[3·lo·capacity ...]`` in entry order,
-    branch-free; returns the end.
+    branch-free, and with each its image shift L·round(del/L) and (R_i + R_j)² in
+    ``pairs.cand_geom``; returns the end.
+
+    The shift stays the pair's minimum image until the next gather: positions are wrapped only
+    at a rebuild (which gathers again), and until then del changes by less than cskin, while
+    |del − shift| < 2 R_max + 2 cskin < L/2 (the box is refused below 2 (2 R_max + skin),
+    ``initial.py``). So the pair loop subtracts it instead of rounding every step: the same bits.
     """
     cap = nl.capacity
     end = lo * cap
@@ -236,11 +249,18 @@ def gather_candidates(p: ti.template(), nl: ti.template(), pairs: ti.template(),
         for k in range(nl.count[i]):
             e = i * cap + k
             j = nl.partner[e]
-            d = min_image(xi - vec2(p.x[2 * j], p.x[2 * j + 1]), lx, ly)
-            reach = ri + p.radius[j] + cskin
+            raw = xi - vec2(p.x[2 * j], p.x[2 * j + 1])
+            shift = image_shift(raw, lx, ly)
+            d = raw - shift  # min_image(raw)
+            rj = p.radius[j]
+            radsum = ri + rj
+            reach = radsum + cskin
             pairs.candidates[3 * end] = i
             pairs.candidates[3 * end + 1] = e
             pairs.candidates[3 * end + 2] = j
+            pairs.cand_geom[3 * end] = shift[0]
+            pairs.cand_geom[3 * end + 1] = shift[1]
+            pairs.cand_geom[3 * end + 2] = radsum * radsum
             end += ti.cast(d.dot(d) < reach * reach, ti.i32)
         pairs.x_at_gather[2 * i] = p.x[2 * i]
         pairs.x_at_gather[2 * i + 1] = p.x[2 * i + 1]

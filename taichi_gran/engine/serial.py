@@ -31,7 +31,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
             nb_count: nd, nb_partner: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_partner: nd, new_hist: nd,
             capacity: ti.i32,
             cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, ncx: ti.i32, ncy: ti.i32,
-            candidates: nd, x_at_gather: nd, touching: nd, touching_del: nd, touching_hist: nd,
+            candidates: nd, cand_geom: nd, x_at_gather: nd, touching: nd, touching_del: nd, touching_hist: nd,
             tracer_ids: nd, tracer_buf: nd, stats: nd, step0: ti.i64, nsteps: ti.i32, setup: ti.template(),
             terms: ti.template()):
     """Advance ``nsteps`` steps from step ``step0`` (serial; stops early on an error in ``stats``).
@@ -48,7 +48,7 @@ def advance(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radius: nd
     nl = ti.static(NeighbourList(count=nb_count, partner=nb_partner, hist=nb_hist, meff=nb_meff, new_count=new_count,
                                   new_partner=new_partner, new_hist=new_hist, capacity=capacity))
     grid = ti.static(Grid(start=cell_start, cursor=cell_cursor, items=cell_items, cell_of=cell_of, ncx=ncx, ncy=ncy))
-    pairs = ti.static(PairScratch(candidates=candidates, x_at_gather=x_at_gather, touching=touching,
+    pairs = ti.static(PairScratch(candidates=candidates, cand_geom=cand_geom, x_at_gather=x_at_gather, touching=touching,
                                    touching_del=touching_del, touching_hist=touching_hist))
     tr = ti.static(Tracers(ids=tracer_ids, buf=tracer_buf))
     n = radius.shape[0]

@@ -150,7 +150,7 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                   nb_count: nd, nb_partner: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_partner: nd,
                   new_hist: nd, capacity: ti.i32,
                   cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, ncx: ti.i32, ncy: ti.i32,
-                  candidates: nd, x_at_gather: nd, touching: nd, touching_del: nd, touching_hist: nd,
+                  candidates: nd, cand_geom: nd, x_at_gather: nd, touching: nd, touching_del: nd, touching_hist: nd,
                   spill_f: nd, spill_tq: nd, spill_targets: nd, n_spill_targets: nd, spill_mark: nd, bounds: nd,
                   sync: nd, parts: ti.i32, spin_limit: ti.i64,
                   tracer_ids: nd, tracer_buf: nd, stats: nd, step0: ti.i64, nsteps: ti.i32, terms: ti.template()):
@@ -169,7 +169,7 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
     nl = ti.static(NeighbourList(count=nb_count, partner=nb_partner, hist=nb_hist, meff=nb_meff, new_count=new_count,
                                   new_partner=new_partner, new_hist=new_hist, capacity=capacity))
     grid = ti.static(Grid(start=cell_start, cursor=cell_cursor, items=cell_items, cell_of=cell_of, ncx=ncx, ncy=ncy))
-    pairs = ti.static(PairScratch(candidates=candidates, x_at_gather=x_at_gather, touching=touching,
+    pairs = ti.static(PairScratch(candidates=candidates, cand_geom=cand_geom, x_at_gather=x_at_gather, touching=touching,
                                    touching_del=touching_del, touching_hist=touching_hist))
     tr = ti.static(Tracers(ids=tracer_ids, buf=tracer_buf))
     sp = ti.static(Spill(f=spill_f, tq=spill_tq, targets=spill_targets, n_targets=n_spill_targets, mark=spill_mark,

@@ -95,6 +95,7 @@ class PairScratch(NamedTuple):
     """Scratch of the serial pair loop (half list): candidates and touching pairs."""
 
     candidates: Any  #: (3·N·capacity) (owner, entry, partner) of the entries within the candidate skin
+    cand_geom: Any  #: (3·N·capacity) per candidate: the image shift L·round(del/L) (x, y) and (R_i + R_j)²
     x_at_gather: Any  #: (2N) positions when the candidates were gathered
     touching: Any  #: (3·N·capacity) (owner, entry, partner) of the touching pairs of this step
     touching_del: Any  #: (2·N·capacity) their del = x_i − x_j
