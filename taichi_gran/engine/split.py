@@ -1,18 +1,21 @@
 """The split step structure: one system on P CPU threads, many steps per launch.
 
 The serial structure (:mod:`taichi_gran.engine.serial`) keeps one core busy. Here the
-particles (spatially sorted) are cut into P contiguous ranges of about equal work, one
-per thread, and every thread runs the whole chunk of steps over its own range inside a
-single kernel launch. The threads meet at spin barriers (a shared counter; a few hundred
-ns each, against a Taichi launch's tens of µs), two per step (three on a rebuild step):
+particles (spatially sorted) are cut into P contiguous owner ranges of about equal work, one
+per thread, for the pair phase, and into P equal ranges for the particle phases (kicks,
+external forces: the same cost per particle, and no sum depends on which thread does them);
+every thread runs the whole chunk of steps over its own ranges inside a single kernel launch.
+The threads meet at spin barriers (a shared counter; a few hundred ns each, against a Taichi
+launch's tens of µs), two per step (three on a rebuild step):
 
-1. kick and drift of the own particles; each flags whether one moved > skin/2    | barrier
+1. kick and drift of the own particles (particle range); each flags whether one
+   moved > skin/2                                                                 | barrier
 2. if any flagged: thread 0 rebuilds the whole list and re-cuts the ranges      | barrier
 3. pair forces of the own owners (half list, j > i). A reaction on a partner j
    of a later range goes to this thread's spill buffer instead of f (the
    list of such j, a few per cent of the particles, is made at each rebuild)    | barrier
-4. each thread adds the spill buffers of the earlier threads to its particles
-   (in thread order), then drag, plate, drive, second kick, error checks, and in
+4. each thread adds the spill buffers to the particles of its particle range (in
+   thread order), then drag, plate, drive, second kick, error checks, and in
    the same pass the next step's phase 1. No barrier: the kicks touch only the
    thread's own particles, and a failure flag set here is read by all after the
    next step's first barrier.
@@ -192,8 +195,12 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
             cand_end = gather(pv, m, nl, pairs, bounds[p], bounds[p + 1])
             arrived += parts  # the gathers read partners' positions: no thread may drift before all are done
             aborted = barrier(sync, arrived, spin_limit)
+            # the particle phases (1 and 4) split the particles evenly, whatever the owner ranges of the
+            # pair phase: their cost is the same for every particle, and no sum depends on who does them
+            plo = p * n // parts
+            phi = (p + 1) * n // parts
             # 1. kick and drift of the first step; the later ones share a pass with phase 4
-            moved = kick_range(bounds[p], bounds[p + 1], pv, m, pairs, lim, terms)
+            moved = kick_range(plo, phi, pv, m, pairs, lim, terms)
             for s in range(nsteps):
                 if aborted:
                     break
@@ -241,22 +248,22 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 aborted = barrier(sync, arrived, spin_limit)
                 if aborted:
                     break
-                # 4. spilled reactions, external forces, second kick
-                for q in range(p):  # in thread order: a fixed summation order
+                # 4. spilled reactions, external forces, second kick of the particles plo..phi−1
+                for q in range(parts):  # in thread order: a fixed summation order
                     for k in range(n_spill_targets[q]):
                         j = spill_targets[q * n + k]
-                        if lo <= j and j < hi:
+                        if plo <= j and j < phi:
                             f[2 * j] = f[2 * j] + spill_f[2 * (q * n + j)]
                             f[2 * j + 1] = f[2 * j + 1] + spill_f[2 * (q * n + j) + 1]
                             if ti.static(terms.friction):
                                 tq[j] = tq[j] + spill_tq[q * n + j]
                 fy = drive_force(m, ti.cast(step, ti.f64) * dt64)
-                moved = advance_particles(lo, hi, pv, m, pairs, stats, sb, fy, lim, step,
+                moved = advance_particles(plo, phi, pv, m, pairs, stats, sb, fy, lim, step,
                                           s + 1 < nsteps and not terms.tracers, terms)
-                if ti.static(terms.tracers):  # each thread stores the tracers it owns, then kicks
-                    store_tracers(pv, m, tr, s, lo, hi)
+                if ti.static(terms.tracers):  # each thread stores the tracers it kicks, then kicks
+                    store_tracers(pv, m, tr, s, plo, phi)
                     if s + 1 < nsteps:
-                        moved |= kick_range(lo, hi, pv, m, pairs, lim, terms)
+                        moved |= kick_range(plo, phi, pv, m, pairs, lim, terms)
                 # no barrier here: the next step's kicks touch only own particles, and its first
                 # barrier publishes this flag (written only here, read only after that barrier)
                 sync[SYNC_FLAGS + parts + p] = ti.cast(stats[sb + ST_ERROR] != ERR_NONE, ti.i32)
