@@ -19,6 +19,12 @@ from pathlib import Path
 import taichi as ti
 
 _current: tuple | None = None
+_generation = 0  # ti.init calls so far: fields made before the last one are gone
+
+
+def generation() -> int:
+    """int: how many times this process has initialised Taichi (a field outlives only its own)."""
+    return _generation
 
 
 def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | None = None,
@@ -34,7 +40,7 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
     Raises:
         RuntimeError: 'gpu' without a working GPU backend (instead of a silent CPU run or a crash).
     """
-    global _current
+    global _current, _generation
     key = (arch, precision, threads)
     if _current == key:
         return
@@ -60,6 +66,7 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints "Starting on arch=..." to stdout
         ti.init(**kwargs)
     _current = key
+    _generation += 1
 
 
 _GPU_PROBE = """

@@ -7,7 +7,7 @@ import pytest
 from taichi_gran import Scene, Simulation
 from taichi_gran.engine import ENGINES, Err, Status
 from taichi_gran._taichi import available_cpus
-from taichi_gran.engine.buffers import STATE_ARRAYS
+from taichi_gran.engine.buffers import STATE_ARRAYS, compact_list_fields
 from taichi_gran.engine.parallel import record_tracers, step_parallel
 from taichi_gran.engine.serial import advance
 from taichi_gran.engine.split import advance_split
@@ -95,6 +95,36 @@ def test_device_mirrors_give_the_same_bits(structure):
         assert sim.state.capacity > 2
     assert runs[0][0] == runs[1][0]
     assert np.array_equal(runs[0][1], runs[1][1]) and runs[0][2] == runs[1][2] > 0
+
+
+@pytest.mark.parametrize("structure", [
+    "serial",
+    pytest.param("split", marks=pytest.mark.skipif(available_cpus() < 2, reason="the split structure needs 2 CPUs"))])
+def test_engines_sharing_the_compact_list_fields_keep_their_bits(structure):
+    """The compact list of touching pairs is one set of Taichi fields per process (one compiled step for all
+    engines): two simulations advanced in turns, one of them growing its table (and the shared set) on the
+    way, end with the same bits as each advanced on its own, and they really share the fields."""
+    def make(seed, small_table):
+        sim = Simulation(small_scene(structure, system={"seed": seed, "n": 150 if small_table else 120}))
+        if small_table:  # the setup must grow it, and with it the shared set
+            st = sim.state
+            st.nb_j, st.nb_hist = np.zeros((st.n, 2), np.int32), np.zeros((st.n, 2, 2))
+            sim.engine = ENGINES[structure](sim.scene, sim.state, sim.engine.tracer_ids)
+        return sim
+
+    alone = []
+    for seed, small in ((4, False), (5, True)):
+        sim = make(seed, small)
+        sim.advance(900)
+        alone.append(_digest(sim))
+    a, b = make(4, False), make(5, True)
+    for _ in range(3):
+        a.advance(300)
+        b.advance(300)
+    assert [_digest(a), _digest(b)] == alone
+    assert b.state.capacity > 2  # the table (and the shared set) grew
+    shared = [compact_list_fields(np.float64, s.state.nb_j.size)["touching"] for s in (a, b)]
+    assert shared[0] is shared[1] and shared[0].shape[0] >= 3 * max(s.state.nb_j.size for s in (a, b))
 
 
 def test_status_reads_the_first_error_and_says_what_it_is():

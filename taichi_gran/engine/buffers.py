@@ -9,7 +9,8 @@ per-launch value no parameter takes, is a ``TypeError`` before the launch. The c
 are then handed over in the kernel's own parameter order (:meth:`launch`): Taichi 1.7 matches
 keywords pairwise on every call, which costs ~100 µs per launch at ~40 parameters.
 
-On the CPU the kernels get the NumPy arrays themselves (no copies). With device mirrors (a GPU)
+On the CPU the kernels get the NumPy arrays themselves (no copies); the pair loop's compact list
+of touching pairs is the exception, Taichi fields shared by the process (:func:`compact_list_fields`). With device mirrors (a GPU)
 every array gets a device copy that lives as long as the engine: constants and scratch are copied
 in once, and around each launch only what a launch changes — the state arrays, m_eff and the stats
 (:data:`SYNCED_EACH_LAUNCH`) — goes in and comes back (``sync_in``/``sync_out``). The host may
@@ -18,10 +19,12 @@ change the state between launches (a restore, a checkpoint read, a user), so it 
 from __future__ import annotations
 
 import inspect
+import threading
 
 import numpy as np
 import taichi as ti
 
+from .. import _taichi
 from ..scene import Scene
 from ..state import State
 from .model import ModelArrays
@@ -49,6 +52,40 @@ def parameter_names(kernel) -> tuple[str, ...]:
 
 def _ti_dtype(a: np.ndarray):
     return {np.float64: ti.f64, np.float32: ti.f32, np.int64: ti.i64, np.int32: ti.i32}[a.dtype.type]
+
+
+_compact_lists: dict = {}  # precision → (Taichi generation, entries, SNode tree, fields)
+MIN_COMPACT_LIST = 1 << 16  # entries of the first set (3 MB in float64: N·capacity of most runs)
+_compact_list_lock = threading.Lock()  # one launch at a time uses the shared set (threads of one process)
+
+
+def compact_list_fields(dtype, entries: int) -> dict:
+    """The pair loop's compact list of touching pairs (``touching``, ``touching_del``, ``touching_hist``)
+    for tables of ``entries`` list entries, as Taichi fields shared by every engine of the process.
+
+    Fields, not ndarrays: the compiled pass 1 reloads an ndarray's address from the argument block
+    after every store, a field's not (1.05–1.06 × on the serial step, ``docs/engine.md``). Shared:
+    a kernel is compiled for each field it is given, so engines of their own would each compile the
+    step again. The list is scratch, written and read within one step of a launch, so launches one
+    after the other may share it (:meth:`Buffers.kwargs_for` takes it at each launch; :meth:`Buffers.launch`
+    lets one launch at a time use it, whatever the Python threads do). The set only grows (the old one is
+    freed) and is made anew after Taichi is initialised again.
+    """
+    key = np.dtype(dtype).str
+    have = _compact_lists.get(key)
+    if have is None or have[0] != _taichi.generation() or have[1] < entries:
+        if have is not None and have[0] == _taichi.generation():
+            have[2].destroy()
+            entries = max(entries, 2 * have[1])  # grow by doubling: few sets, few compilations per process
+        entries = max(entries, MIN_COMPACT_LIST)
+        fl = ti.f64 if np.dtype(dtype) == np.float64 else ti.f32
+        fields = dict(touching=ti.field(ti.i32), touching_del=ti.field(fl), touching_hist=ti.field(fl))
+        fb = ti.FieldsBuilder()
+        fb.dense(ti.i, 3 * entries).place(fields["touching"])
+        fb.dense(ti.i, 2 * entries).place(fields["touching_del"])
+        fb.dense(ti.i, 2 * entries).place(fields["touching_hist"])
+        have = _compact_lists[key] = (_taichi.generation(), entries, fb.finalize(), fields)
+    return have[3]
 
 
 class Buffers:
@@ -107,9 +144,7 @@ class Buffers:
             mj = m[st.nb_j]
             scratch.update(nb_meff=(m[:, None] * mj / (m[:, None] + mj)).astype(st.dtype).reshape(-1),
                            candidates=np.zeros(3 * size, np.int32),
-                           cand_geom=np.zeros(3 * size, st.dtype), x_at_gather=np.zeros(2 * st.n, st.dtype),
-                           touching=np.zeros(3 * size, np.int32), touching_del=np.zeros(2 * size, st.dtype),
-                           touching_hist=np.zeros(2 * size, st.dtype))
+                           cand_geom=np.zeros(3 * size, st.dtype), x_at_gather=np.zeros(2 * st.n, st.dtype))
         self.add(**scratch)
 
     def grow(self, needed: int) -> None:
@@ -138,6 +173,8 @@ class Buffers:
             raise TypeError(f"kernel {kernel.__name__} has no parameter {unused[0]!r}")
         source = self._host() if not self.on_device else self._device()
         source.update(self.scalars, capacity=self.state.capacity)
+        if self.half_list:  # taken at each launch: another engine may have grown the shared set since
+            source.update(compact_list_fields(self.state.dtype, self.state.nb_j.size))
         source.update(per_launch)
         try:
             return {k: source[k] for k in names}
@@ -154,8 +191,13 @@ class Buffers:
         return list(self.kwargs_for(kernel, **per_launch).values())
 
     def launch(self, kernel, **per_launch) -> None:
-        """Run ``kernel`` with its arguments filled by name (:meth:`args_for`)."""
-        kernel(*self.args_for(kernel, **per_launch))
+        """Run ``kernel`` with its arguments filled by name (:meth:`args_for`); with a half list, one
+        launch at a time in the process (they share the compact list, :func:`compact_list_fields`)."""
+        if not self.half_list:
+            kernel(*self.args_for(kernel, **per_launch))
+            return
+        with _compact_list_lock:
+            kernel(*self.args_for(kernel, **per_launch))
 
     # ------------------------------------------------------------------ device mirrors
     def _device(self) -> dict:

@@ -153,7 +153,8 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                   nb_count: nd, nb_partner: nd, nb_hist: nd, nb_meff: nd, new_count: nd, new_partner: nd,
                   new_hist: nd, capacity: ti.i32,
                   cell_start: nd, cell_cursor: nd, cell_items: nd, cell_of: nd, ncx: ti.i32, ncy: ti.i32,
-                  candidates: nd, cand_geom: nd, x_at_gather: nd, touching: nd, touching_del: nd, touching_hist: nd,
+                  candidates: nd, cand_geom: nd, x_at_gather: nd, touching: ti.template(), touching_del: ti.template(),
+                  touching_hist: ti.template(),
                   spill_f: nd, spill_tq: nd, spill_targets: nd, n_spill_targets: nd, spill_mark: nd, bounds: nd,
                   sync: nd, parts: ti.i32, spin_limit: ti.i64,
                   tracer_ids: nd, tracer_buf: nd, stats: nd, step0: ti.i64, nsteps: ti.i32, terms: ti.template()):

@@ -92,7 +92,9 @@ class Grid(NamedTuple):
 
 
 class PairScratch(NamedTuple):
-    """Scratch of the serial pair loop (half list): candidates and touching pairs."""
+    """Scratch of the serial pair loop (half list): candidates and touching pairs (the three ``touching*``
+    arrays are Taichi fields shared by the process, :func:`taichi_gran.engine.buffers.compact_list_fields`;
+    they may be longer than shown)."""
 
     candidates: Any  #: (3·N·capacity) (owner, entry, partner) of the entries within the candidate skin
     cand_geom: Any  #: (3·N·capacity) per candidate: the image shift L·round(del/L) (x, y) and (R_i + R_j)²
