@@ -58,7 +58,9 @@ MAX_STEPS_PER_FRAME = 2**31 - 1
 MAX_PACKING_N = 1_000_000
 #: bytes per particle of state and engine scratch (README: 320 B + ~660 B), per neighbour-list
 #: entry (index, history, scratch copies) and per cell of the grid
-BYTES_PER_PARTICLE, BYTES_PER_LIST_ENTRY, BYTES_PER_CELL = 1000, 80, 16
+# per list entry: the table (partner, ξ), its rebuild copy, m_eff, the candidate (i, e, j, image shift,
+# (R_i + R_j)²) and the touching pair (i, e, j, del, ξ): 128 B in float64
+BYTES_PER_PARTICLE, BYTES_PER_LIST_ENTRY, BYTES_PER_CELL = 1000, 128, 16
 #: a YAML scene nested deeper than this is not a scene
 MAX_DEPTH = 16
 

@@ -102,15 +102,19 @@ def test_device_mirrors_give_the_same_bits(structure):
     pytest.param("split", marks=pytest.mark.skipif(available_cpus() < 2, reason="the split structure needs 2 CPUs"))])
 def test_engines_sharing_the_compact_list_fields_keep_their_bits(structure):
     """The compact list of touching pairs is one set of Taichi fields per process (one compiled step for all
-    engines): two simulations advanced in turns, one of them growing its table (and the shared set) on the
-    way, end with the same bits as each advanced on its own, and they really share the fields."""
+    engines). Two simulations advanced in turns, one growing its own table on the way, with the shared set
+    grown (the old one freed) between their turns, pass the set in use to their kernels and end with the same
+    bits as each advanced on its own."""
     def make(seed, small_table):
         sim = Simulation(small_scene(structure, system={"seed": seed, "n": 150 if small_table else 120}))
-        if small_table:  # the setup must grow it, and with it the shared set
+        if small_table:  # a table of 2 entries per particle: the setup must grow it
             st = sim.state
             st.nb_j, st.nb_hist = np.zeros((st.n, 2), np.int32), np.zeros((st.n, 2, 2))
             sim.engine = ENGINES[structure](sim.scene, sim.state, sim.engine.tracer_ids)
         return sim
+
+    def passed(sim):  # the `touching` field the engine's next launch gets
+        return sim.engine.buffers.kwargs_for(advance, **PER_LAUNCH[advance])["touching"]
 
     alone = []
     for seed, small in ((4, False), (5, True)):
@@ -118,13 +122,15 @@ def test_engines_sharing_the_compact_list_fields_keep_their_bits(structure):
         sim.advance(900)
         alone.append(_digest(sim))
     a, b = make(4, False), make(5, True)
-    for _ in range(3):
+    for turn in range(3):
         a.advance(300)
         b.advance(300)
+        if turn == 0:
+            old = passed(a)
+            compact_list_fields(np.float64, old.shape[0] // 3 + 1)  # grow the shared set: the old is freed
+            assert passed(a) is passed(b) and passed(a) is not old
     assert [_digest(a), _digest(b)] == alone
-    assert b.state.capacity > 2  # the table (and the shared set) grew
-    shared = [compact_list_fields(np.float64, s.state.nb_j.size)["touching"] for s in (a, b)]
-    assert shared[0] is shared[1] and shared[0].shape[0] >= 3 * max(s.state.nb_j.size for s in (a, b))
+    assert b.state.capacity > 2
 
 
 def test_status_reads_the_first_error_and_says_what_it_is():

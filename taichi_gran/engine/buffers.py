@@ -10,8 +10,8 @@ are then handed over in the kernel's own parameter order (:meth:`launch`): Taich
 keywords pairwise on every call, which costs ~100 µs per launch at ~40 parameters.
 
 On the CPU the kernels get the NumPy arrays themselves (no copies); the pair loop's compact list
-of touching pairs is the exception, Taichi fields shared by the process (:func:`compact_list_fields`). With device mirrors (a GPU)
-every array gets a device copy that lives as long as the engine: constants and scratch are copied
+of touching pairs is the exception, Taichi fields shared by the process (:func:`compact_list_fields`).
+With device mirrors (a GPU) every array gets a device copy that lives as long as the engine: constants and scratch are copied
 in once, and around each launch only what a launch changes — the state arrays, m_eff and the stats
 (:data:`SYNCED_EACH_LAUNCH`) — goes in and comes back (``sync_in``/``sync_out``). The host may
 change the state between launches (a restore, a checkpoint read, a user), so it is always copied in.
@@ -56,7 +56,7 @@ def _ti_dtype(a: np.ndarray):
 
 _compact_lists: dict = {}  # precision → (Taichi generation, entries, SNode tree, fields)
 MIN_COMPACT_LIST = 1 << 16  # entries of the first set (3 MB in float64: N·capacity of most runs)
-_compact_list_lock = threading.Lock()  # one launch at a time uses the shared set (threads of one process)
+_compact_list_lock = threading.Lock()  # one launch at a time (Python threads of one process share the set)
 
 
 def compact_list_fields(dtype, entries: int) -> dict:
@@ -78,7 +78,7 @@ def compact_list_fields(dtype, entries: int) -> dict:
             have[2].destroy()
             entries = max(entries, 2 * have[1])  # grow by doubling: few sets, few compilations per process
         entries = max(entries, MIN_COMPACT_LIST)
-        fl = ti.f64 if np.dtype(dtype) == np.float64 else ti.f32
+        fl = _ti_dtype(np.empty(0, dtype))
         fields = dict(touching=ti.field(ti.i32), touching_del=ti.field(fl), touching_hist=ti.field(fl))
         fb = ti.FieldsBuilder()
         fb.dense(ti.i, 3 * entries).place(fields["touching"])
@@ -191,11 +191,8 @@ class Buffers:
         return list(self.kwargs_for(kernel, **per_launch).values())
 
     def launch(self, kernel, **per_launch) -> None:
-        """Run ``kernel`` with its arguments filled by name (:meth:`args_for`); with a half list, one
-        launch at a time in the process (they share the compact list, :func:`compact_list_fields`)."""
-        if not self.half_list:
-            kernel(*self.args_for(kernel, **per_launch))
-            return
+        """Run ``kernel`` with its arguments filled by name (:meth:`args_for`), one launch at a time in
+        the process (the half-list kernels share the compact list, :func:`compact_list_fields`)."""
         with _compact_list_lock:
             kernel(*self.args_for(kernel, **per_launch))
 

@@ -81,7 +81,10 @@ def cut_ranges(p: ti.template(), m: ti.template(), nl: ti.template(), spill: ti.
 
     The work of particle i is modelled from the costs measured on this CPU, in units of
     one list entry of the gather pass (~5 ns): 4 per list entry, 15 per touching pair
-    (the pair law) and 5 for the particle itself (kicks, drag, checks). "Touching" is
+    (the pair law) and 5 for the particle itself. The particle phases now take equal ranges of
+    their own, so the last term models no work of the pair phase any more; without it the split
+    ran at the same speed (1.005 and 1.010 × against 1.011 × with it), and it would change the
+    split structure's bits (the spill partition), so it stays. "Touching" is
     judged at the positions of the last rebuild (``x_ref``), so the cut is a function of
     the state that does not change between rebuilds: a resumed run cuts where the
     original did, whatever the launch boundaries. ``spill.mark`` holds the work.
