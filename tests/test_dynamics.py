@@ -108,6 +108,25 @@ def test_table_exactly_full_keeps_every_partner(structure, taichi_options):
     np.testing.assert_array_equal(full.state.unwrapped_positions(), ref.state.unwrapped_positions())
 
 
+@pytest.mark.parametrize("structure", [SERIAL, SPLIT])
+def test_table_outgrown_at_a_rebuild_inside_the_run(structure, taichi_options):
+    """A table exactly full after the setup, then outgrown at a rebuild inside a launch (a thin skin: many
+    rebuilds, the longest list changes; in the split structure every thread builds its own owners' lists and
+    the longest of them all decides): the table grows, the chunk reruns, and the trajectory is the roomy
+    table's bit for bit."""
+    _, scene = lammps_scene("mu1", skin=0.02)
+    scene = taichi_options.apply(scene).replace(engine={"structure": structure})
+    ref = Simulation(scene.replace(integration={"neighbor_capacity": 16}))
+    ref.advance(1)
+    longest = int(ref.state.nb_count.max())
+    full = Simulation(scene.replace(integration={"neighbor_capacity": longest}))
+    full.advance(1)
+    ref.advance(1999)
+    full.advance(1999)
+    assert full.state.capacity > longest  # (it was outgrown)
+    np.testing.assert_array_equal(full.state.unwrapped_positions(), ref.state.unwrapped_positions())
+
+
 @FLOAT64
 def test_momentum_conserved_without_drag_and_drive(rng, taichi_options):
     """Pair forces are equal and opposite (Newton's third law applied per pair): Σ m v stays at

@@ -177,19 +177,11 @@ def commit_list(i, p: ti.template(), nl: ti.template()):
 
 
 @ti.func
-def build_half_list(p: ti.template(), nl: ti.template(), grid: ti.template(), lx, ly, skin) -> ti.i32:
-    """Rebuild the half list (serial). Returns 0, or the capacity needed if the table was too small.
-
-    Arrays are flat (particle i's entries at i·capacity .. i·capacity + count). On overflow nothing
-    of the old list is changed (the new list is built in scratch arrays and only copied back on
-    success), so the caller can grow the table and retry.
-    """
+def sort_into_cells(p: ti.template(), grid: ti.template(), lx, ly):
+    """Counting sort of the (wrapped) particles into the cells: ``grid.items`` cell by cell, each cell's in
+    index order, ``grid.start`` its prefix sum (size ncx·ncy + 1). Serial, so the order is deterministic."""
     n = p.radius.shape[0]
-    cap = nl.capacity
-    ncx, ncy = grid.ncx, grid.ncy
-    wrap_into_box(p, lx, ly)
-    # Counting sort of particles into cells (grid.start is a prefix sum of size ncx*ncy+1).
-    ncell = ncx * ncy
+    ncell = grid.ncx * grid.ncy
     for c in range(ncell + 1):
         grid.start[c] = 0
     for i in range(n):
@@ -202,15 +194,37 @@ def build_half_list(p: ti.template(), nl: ti.template(), grid: ti.template(), lx
         c = grid.cell_of[i]
         grid.items[grid.cursor[c]] = i
         grid.cursor[c] = grid.cursor[c] + 1
-    # Neighbour search (the new list of each owner)
+
+
+@ti.func
+def new_list_of(i, p: ti.template(), nl: ti.template(), grid: ti.template(), lx, ly, skin) -> ti.i32:
+    """Owner i's new half list (partners, zeroed histories, ``nl.new_count[i]``) in the scratch arrays;
+    returns its length, which exceeds the capacity on an overflow. Reads only the sorted cells and the
+    positions, writes only owner i's entries: owners can be done in any order, or on several threads."""
+    cap = nl.capacity
+    cnt = find_partners(i, p, nl, grid, lx, ly, skin, False)
+    for k in range(ti.min(cnt, cap)):
+        nl.new_hist[2 * (i * cap + k)] = 0.0
+        nl.new_hist[2 * (i * cap + k) + 1] = 0.0
+    nl.new_count[i] = cnt
+    return cnt
+
+
+@ti.func
+def build_half_list(p: ti.template(), nl: ti.template(), grid: ti.template(), lx, ly, skin) -> ti.i32:
+    """Rebuild the half list (serial). Returns 0, or the capacity needed if the table was too small.
+
+    Arrays are flat (particle i's entries at i·capacity .. i·capacity + count). On overflow nothing
+    of the old list is changed (the new list is built in scratch arrays and only copied back on
+    success), so the caller can grow the table and retry.
+    """
+    n = p.radius.shape[0]
+    cap = nl.capacity
+    wrap_into_box(p, lx, ly)
+    sort_into_cells(p, grid, lx, ly)
     needed = 0
     for i in range(n):
-        cnt = find_partners(i, p, nl, grid, lx, ly, skin, False)
-        for k in range(ti.min(cnt, cap)):
-            nl.new_hist[2 * (i * cap + k)] = 0.0
-            nl.new_hist[2 * (i * cap + k) + 1] = 0.0
-        nl.new_count[i] = cnt
-        needed = ti.max(needed, cnt)
+        needed = ti.max(needed, new_list_of(i, p, nl, grid, lx, ly, skin))
     overflow = 0
     if needed > cap:
         overflow = needed

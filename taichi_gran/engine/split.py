@@ -6,11 +6,12 @@ per thread, for the pair phase, and into P equal ranges for the particle phases 
 external forces: the same cost per particle, and no sum depends on which thread does them);
 every thread runs the whole chunk of steps over its own ranges inside a single kernel launch.
 The threads meet at spin barriers (a shared counter; a few hundred ns each, against a Taichi
-launch's tens of µs), two per step (three on a rebuild step):
+launch's tens of µs), two per step (seven on a rebuild step):
 
 1. kick and drift of the own particles (particle range); each flags whether one
    moved > skin/2                                                                 | barrier
-2. if any flagged: thread 0 rebuilds the whole list and re-cuts the ranges      | barrier
+2. if any flagged: all threads rebuild the list, each for its particle range, and
+   thread 0 re-cuts the ranges (:func:`rebuild_list_together`)                   | 5 barriers
 3. pair forces of the own owners (half list, j > i). A reaction on a partner j
    of a later range goes to this thread's spill buffer instead of f (the
    list of such j, a few per cent of the particles, is made at each rebuild)    | barrier
@@ -42,17 +43,18 @@ import taichi as ti
 from .._taichi import available_cpus
 from ..scene import SceneError
 from .base import Engine, LaunchAborted
-from .funcs import advance_particles, gather, kick_range, pair_forces, rebuild_list, store_tracers
-from .model import box_lengths, drive_force, step_limits
-from .neighbours import min_image
+from .funcs import advance_particles, gather, kick_range, pair_forces, store_tracers
+from .model import box_lengths, drive_force, skin, step_limits
+from .neighbours import carry_history, commit_list, min_image, new_list_of, sort_into_cells, wrap_particle
 from .serial import SerialEngine
-from .status import ERR_NONE, ERR_OVERFLOW, N_SLOTS, ST_ERROR, ST_STEPS, Status, fresh_stats, reset_stats
+from .status import (ERR_NONE, ERR_OVERFLOW, N_SLOTS, ST_ERR_STEP, ST_ERROR, ST_NEEDED, ST_REBUILDS, ST_STEPS, Status,
+                     fresh_stats, reset_stats)
 from .views import Grid, Model, NeighbourList, PairScratch, Particles, Spill, StepLimits, Tracers
 
 vec2 = ti.math.vec2
 BLOCK = 1024
 # sync[] slots: barrier counter, abort flag, then per thread a "moved > skin/2" flag, then per thread
-# a "failed" flag
+# a "failed" flag, then per thread the longest new list of a rebuild
 SYNC_COUNT, SYNC_ABORT, SYNC_FLAGS = 0, 1, 2
 
 nd = ti.types.ndarray()
@@ -76,6 +78,43 @@ def barrier(sync: ti.template(), target, spin_limit: ti.i64) -> ti.i32:
 
 
 @ti.func
+def work_of(i, xs: ti.template(), p: ti.template(), m: ti.template(), nl: ti.template()) -> ti.i32:
+    """The pair phase's modelled work of owner i (:func:`cut_ranges`), "touching" judged at positions
+    ``xs``, which must be the last build's (``x_ref``, or ``x`` while the build is being committed)."""
+    cap = nl.capacity
+    lx, ly = box_lengths(m)
+    xi = vec2(xs[2 * i], xs[2 * i + 1])
+    touching = 0
+    for k in range(nl.count[i]):
+        j = nl.partner[i * cap + k]
+        d = min_image(xi - vec2(xs[2 * j], xs[2 * j + 1]), lx, ly)
+        radsum = p.radius[i] + p.radius[j]
+        touching += ti.cast(d.dot(d) < radsum * radsum, ti.i32)
+    return 4 * nl.count[i] + 15 * touching + 5
+
+
+@ti.func
+def cut_at_marks(spill: ti.template(), n):
+    """``spill.bounds`` from the work of each particle in ``spill.mark`` (:func:`cut_ranges`)."""
+    parts = spill.parts
+    total = ti.i64(0)
+    for i in range(n):
+        total += spill.mark[i]
+    spill.bounds[0] = 0
+    q = 1
+    acc = ti.i64(0)
+    for i in range(n):
+        while q < parts and acc * parts >= q * total:
+            spill.bounds[q] = i
+            q += 1
+        acc += spill.mark[i]
+    while q < parts:
+        spill.bounds[q] = n
+        q += 1
+    spill.bounds[parts] = n
+
+
+@ti.func
 def cut_ranges(p: ti.template(), m: ti.template(), nl: ti.template(), spill: ti.template()):
     """Cut 0..N into ``spill.parts`` contiguous ranges of about equal work (``spill.bounds``).
 
@@ -90,32 +129,9 @@ def cut_ranges(p: ti.template(), m: ti.template(), nl: ti.template(), spill: ti.
     original did, whatever the launch boundaries. ``spill.mark`` holds the work.
     """
     n = p.radius.shape[0]
-    cap = nl.capacity
-    parts = spill.parts
-    lx, ly = box_lengths(m)
-    total = ti.i64(0)
     for i in range(n):
-        xi = vec2(p.x_ref[2 * i], p.x_ref[2 * i + 1])
-        touching = 0
-        for k in range(nl.count[i]):
-            j = nl.partner[i * cap + k]
-            d = min_image(xi - vec2(p.x_ref[2 * j], p.x_ref[2 * j + 1]), lx, ly)
-            radsum = p.radius[i] + p.radius[j]
-            touching += ti.cast(d.dot(d) < radsum * radsum, ti.i32)
-        spill.mark[i] = 4 * nl.count[i] + 15 * touching + 5
-        total += spill.mark[i]
-    spill.bounds[0] = 0
-    q = 1
-    acc = ti.i64(0)
-    for i in range(n):
-        while q < parts and acc * parts >= q * total:
-            spill.bounds[q] = i
-            q += 1
-        acc += spill.mark[i]
-    while q < parts:
-        spill.bounds[q] = n
-        q += 1
-    spill.bounds[parts] = n
+        spill.mark[i] = work_of(i, p.x_ref, p, m, nl)
+    cut_at_marks(spill, n)
 
 
 @ti.func
@@ -147,6 +163,70 @@ def cut_and_find_targets(p: ti.template(), m: ti.template(), nl: ti.template(), 
     """Thread 0, after each list build: new ranges, and their spill targets."""
     cut_ranges(p, m, nl, spill)
     find_spill_targets(nl, spill, p.radius.shape[0])
+
+
+@ti.func
+def rebuild_list_together(p: ti.template(), m: ti.template(), nl: ti.template(), grid: ti.template(),
+                          spill: ti.template(), stats: ti.template(), step, t, plo, phi, arrived):
+    """The list rebuild of the serial :func:`~taichi_gran.engine.funcs.rebuild_list` on all P threads
+    (thread t, particle range plo..phi), then new owner ranges and spill targets, as thread 0 did alone.
+
+    1. each thread wraps its particles into the box                                      | barrier
+    2. thread 0 sorts them into the cells (a counting sort: serial, cheap)                | barrier
+    3. each thread builds the new lists of its owners; the longest goes to ``sync``       | barrier
+    4. on overflow thread 0 records it (and all stop); otherwise each thread carries its
+       owners' histories over, commits their lists and models their work (``spill.mark``) | barrier
+    5. thread 0 cuts the owner ranges at the marks and finds the spill targets           | barrier
+
+    Every owner's list is made by the same operations as in the serial build (from the same
+    sorted cells), so the list, the histories and the cut are the same bits. The work is
+    modelled at x, not x_ref: a partner's x_ref may still be committed by another thread, and
+    both are the same positions once it is. Returns (barriers passed, aborted, overflow).
+    """
+    lx, ly = box_lengths(m)
+    parts = spill.parts
+    aborted = 0
+    overflow = 0
+    for i in range(plo, phi):
+        wrap_particle(i, p.x, p.image, lx, ly)
+    arrived += parts
+    aborted |= barrier(spill.sync, arrived, spill.spin_limit)
+    if not aborted and t == 0:
+        sort_into_cells(p, grid, lx, ly)
+    arrived += parts
+    aborted |= barrier(spill.sync, arrived, spill.spin_limit)
+    if not aborted:
+        longest = 0
+        for i in range(plo, phi):
+            longest = ti.max(longest, new_list_of(i, p, nl, grid, lx, ly, skin(m)))
+        spill.sync[SYNC_FLAGS + 2 * parts + t] = longest
+    arrived += parts
+    aborted |= barrier(spill.sync, arrived, spill.spin_limit)
+    if not aborted:
+        needed = 0
+        for q in range(parts):
+            needed = ti.max(needed, spill.sync[SYNC_FLAGS + 2 * parts + q])
+        if needed > nl.capacity:  # every thread sees the same maximum: all stop here together
+            overflow = 1
+            if t == 0:
+                stats[ST_ERROR] = ERR_OVERFLOW
+                stats[ST_NEEDED] = needed
+                stats[ST_ERR_STEP] = step
+        else:
+            for i in range(plo, phi):
+                carry_history(i, nl)  # owner i's entries only: per owner, as well as all carries first
+                commit_list(i, p, nl)
+                spill.mark[i] = work_of(i, p.x, p, m, nl)
+    if not overflow:
+        arrived += parts
+        aborted |= barrier(spill.sync, arrived, spill.spin_limit)
+        if not aborted and t == 0:
+            stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
+            cut_at_marks(spill, p.radius.shape[0])
+            find_spill_targets(nl, spill, p.radius.shape[0])
+        arrived += parts
+        aborted |= barrier(spill.sync, arrived, spill.spin_limit)
+    return arrived, aborted, overflow
 
 
 @ti.kernel
@@ -228,12 +308,10 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 for q in range(parts):
                     moved_any |= sync[SYNC_FLAGS + q]
                 if moved_any & 1:
-                    if p == 0:
-                        if not rebuild_list(pv, m, nl, grid, stats, 0, step):
-                            cut_and_find_targets(pv, m, nl, sp)
-                    arrived += parts
-                    aborted = barrier(sync, arrived, spin_limit)
-                    if aborted or stats[ST_ERROR] == ERR_OVERFLOW:
+                    overflow = 0
+                    arrived, aborted, overflow = rebuild_list_together(pv, m, nl, grid, sp, stats, step, p, plo,
+                                                                       phi, arrived)
+                    if aborted or overflow:
                         break
                     lo = bounds[p]
                     hi = bounds[p + 1]
@@ -285,7 +363,7 @@ class SplitEngine(Engine):
 
     structure = "split"
     # a barrier that waits this many spins (seconds) gives up; the chunk then reruns serially.
-    # Thread 0 rebuilds the list while the others wait (~0.25 µs per particle, a few spins per
+    # Thread 0 sorts the particles into the cells while the others wait (a few spins per
     # µs), so large systems get proportionally longer.
     SPIN_LIMIT = 100_000_000
 
@@ -305,7 +383,7 @@ class SplitEngine(Engine):
         self.buffers.add(spill_f=np.zeros(2 * parts * n, state.dtype), spill_tq=np.zeros(parts * n, state.dtype),
                          spill_targets=np.zeros(parts * n, np.int32), n_spill_targets=np.zeros(parts, np.int32),
                          spill_mark=np.zeros(n, np.int32), bounds=np.zeros(parts + 1, np.int32),
-                         sync=np.zeros(SYNC_FLAGS + 2 * parts, np.int32), thread_stats=fresh_stats(parts))
+                         sync=np.zeros(SYNC_FLAGS + 3 * parts, np.int32), thread_stats=fresh_stats(parts))
         self._serial: SerialEngine | None = None  # after a barrier timed out
 
     def _spin_limit(self) -> int:
