@@ -72,7 +72,7 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
        ``pairs.touching_hist``: the history ξ), whose end only advances when the pair touches, so
        there is no branch. The table's ξ of every candidate is zeroed, so a pair that does not
        touch keeps 0 (LAMMPS).
-    2. over the touching pairs, two at a time: the pair law, +F on i and −F on j, and the
+    2. over the touching pairs: the pair law, +F on i and −F on j, and the
        updated ξ back into the table.
 
     Every f[i] sees the same operations in the same order as in one nested loop over the
@@ -116,18 +116,9 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
             nl.hist[2 * e] = 0.0
             nl.hist[2 * e + 1] = 0.0
         end += ti.cast(touch, ti.i32)
-    # two touching pairs per iteration: their force laws are independent chains of ~100 dependent operations
-    # (two sqrt, two divisions), so computing them side by side lets the core overlap them; the forces are
-    # then added in list order, so every sum is the same as one pair at a time
-    for q in range((end - start) // 2):
-        c = start + 2 * q
-        a = contact_force(c, p, nl, pairs, law, update_history, terms)
-        b = contact_force(c + 1, p, nl, pairs, law, update_history, terms)
-        apply_contact(a, p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
-        apply_contact(b, p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
-    if (end - start) % 2 == 1:
-        a = contact_force(end - 1, p, nl, pairs, law, update_history, terms)
-        apply_contact(a, p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
+    for c in range(start, end):
+        apply_contact(contact_force(c, p, nl, pairs, law, update_history, terms), p, nl, stats, sb, hi, step,
+                      max_ovl, terms, spill, spill_base)
 
 
 @ti.func
