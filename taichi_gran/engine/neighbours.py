@@ -200,7 +200,8 @@ def sort_into_cells(p: ti.template(), grid: ti.template(), lx, ly):
 def new_list_of(i, p: ti.template(), nl: ti.template(), grid: ti.template(), lx, ly, skin) -> ti.i32:
     """Owner i's new half list (partners, zeroed histories, ``nl.new_count[i]``) in the scratch arrays;
     returns its length, which exceeds the capacity on an overflow. Reads only the sorted cells and the
-    positions, writes only owner i's entries: owners can be done in any order, or on several threads."""
+    positions, writes only owner i's entries (and the spare slot past the table's end, which nothing reads):
+    owners can be done in any order, or on several threads."""
     cap = nl.capacity
     cnt = find_partners(i, p, nl, grid, lx, ly, skin, False)
     for k in range(ti.min(cnt, cap)):
