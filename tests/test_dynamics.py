@@ -111,9 +111,10 @@ def test_table_exactly_full_keeps_every_partner(structure, taichi_options):
 @pytest.mark.parametrize("structure", [SERIAL, SPLIT])
 def test_table_outgrown_at_a_rebuild_inside_the_run(structure, taichi_options):
     """A table exactly full after the setup, then outgrown at a rebuild inside a launch (a thin skin: many
-    rebuilds, the longest list changes; in the split structure every thread builds its own owners' lists and
-    the longest of them all decides): the table grows, the chunk reruns, and the trajectory is the roomy
-    table's bit for bit."""
+    rebuilds, the longest list changes): the table grows, the chunk reruns, and the trajectory is the roomy
+    table's bit for bit. In the split structure the threads build their owners' lists and the longest decides;
+    here the list that outgrows the table is thread 0's (the low-index owners hold the partners across the
+    periodic edge), so the test fails if thread 0's overflow is missed, or its chunk not rerun."""
     _, scene = lammps_scene("mu1", skin=0.02)
     scene = taichi_options.apply(scene).replace(engine={"structure": structure})
     ref = Simulation(scene.replace(integration={"neighbor_capacity": 16}))

@@ -308,7 +308,6 @@ def advance_split(x: nd, image: nd, x_ref: nd, v: nd, w: nd, f: nd, tq: nd, radi
                 for q in range(parts):
                     moved_any |= sync[SYNC_FLAGS + q]
                 if moved_any & 1:
-                    overflow = 0
                     arrived, aborted, overflow = rebuild_list_together(pv, m, nl, grid, sp, stats, step, p, plo,
                                                                        phi, arrived)
                     if aborted or overflow:
