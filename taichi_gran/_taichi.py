@@ -61,6 +61,10 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
         # IEEE semantics: LAMMPS's operation order is kept (no FMA/reassociation) and NaN tests work
         fast_math=False,
     )
+    if arch == "cpu":
+        # a ti.Vector stays an LLVM vector: the pair law runs on four pairs per AVX instruction
+        # (engine/contacts.py: pair_force_lanes; 1.36 x on one core, the same bits)
+        kwargs["real_matrix_scalarize"] = False
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints "Starting on arch=..." to stdout

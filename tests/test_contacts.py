@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from taichi_gran.engine.contacts import ContactLaw, pair_force
+from taichi_gran.engine.contacts import LANES, ContactLaw, pair_force, pair_force_lanes
 
 KN, GN = 1000.0, 0.5
 # tolerances of float64 round-off (in float32 a step of Δt = 1e-5 moves a disk near x = 6 by ~10 ulp only)
@@ -96,6 +96,16 @@ def oracle_pair(d, vi, vj, wi, wj, ri, rj, mi, mj, xi, kn, kt, gn, gt, mu, dt, u
     return fn_vec + ft, tor, xi
 
 
+def random_touching_pair(rng):
+    """Radii, del (overlap 0.01–5 % of R_i + R_j, any direction) and a tangential history ξ of one pair."""
+    ri, rj = rng.choice([0.5, 0.7], 2)
+    r = (ri + rj) * rng.uniform(0.95, 0.9999)
+    ang = rng.uniform(0, 2 * np.pi)
+    d = r * np.array([np.cos(ang), np.sin(ang)])
+    xi = rng.normal(0, 10 ** rng.uniform(-4, -0.5)) * np.array([-d[1], d[0]]) / r
+    return ri, rj, d, xi
+
+
 @FLOAT64
 def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng, taichi_init):
     """Random touching pairs: force, torque and history agree with the oracle to round-off;
@@ -103,12 +113,7 @@ def test_pair_law_matches_numpy_oracle_in_stick_and_slip(rng, taichi_init):
     ncase = 400
     inp = np.zeros((ncase, 20))
     for c in range(ncase):
-        ri, rj = rng.choice([0.5, 0.7], 2)
-        r = (ri + rj) * rng.uniform(0.95, 0.9999)
-        ang = rng.uniform(0, 2 * np.pi)
-        d = r * np.array([np.cos(ang), np.sin(ang)])
-        n = d / r
-        xi = rng.normal(0, 10 ** rng.uniform(-4, -0.5)) * np.array([-n[1], n[0]])
+        ri, rj, d, xi = random_touching_pair(rng)
         inp[c] = [*d, *rng.normal(0, 1, 2), *rng.normal(0, 1, 2), *rng.normal(0, 2, 2), ri, rj,
                   m_sphere(ri), m_sphere(rj), *xi, KN, 2 / 7 * KN, GN, rng.choice([0.0, 2.0]), 0.5, 1e-3]
     out = np.zeros((ncase, 5))
@@ -151,6 +156,68 @@ def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit(taichi_init):
     assert out[0, 1] == pytest.approx(-kt * inp[0, 13], rel=1e-14)  # stick: spring force
     assert abs(out[1, 1]) == pytest.approx(0.5 * 10.0, rel=1e-12)  # slide: μ F_n
     assert abs(out[1, 4]) == pytest.approx(0.5 * 10.0 / kt, rel=1e-12)  # ξ rescaled onto the cone
+
+
+# ---------------------------------------------------------------- the pair law on LANES pairs at once
+@ti.kernel
+def _pairs_one_by_one_and_in_lanes(inp: ti.types.ndarray(), one: ti.types.ndarray(), lanes: ti.types.ndarray(),
+                                   kn: float, kt: float, gn: float, gt: float, mu: float, dt: float,
+                                   update: ti.template(), friction: ti.template()):
+    law = ti.static(ContactLaw(kn, kt, gn, gt, mu, dt))
+    for c in range(inp.shape[0]):
+        d = ti.math.vec2(inp[c, 0], inp[c, 1])
+        F, tor3, xi = pair_force(d, d.dot(d), ti.math.vec2(inp[c, 2], inp[c, 3]), ti.math.vec2(inp[c, 4], inp[c, 5]),
+                                 inp[c, 6], inp[c, 7], inp[c, 8], inp[c, 9], inp[c, 10],
+                                 ti.math.vec2(inp[c, 11], inp[c, 12]), law, update, friction)
+        one[c, 0], one[c, 1], one[c, 2], one[c, 3], one[c, 4], one[c, 5] = F[0], F[1], tor3, xi[0], xi[1], d.dot(d)
+    for q in range(inp.shape[0] // LANES):
+        a = [ti.Vector([inp[LANES * q + k, col] for k in ti.static(range(LANES))]) for col in ti.static(range(13))]
+        out = pair_force_lanes(a[0], a[1], a[2] - a[4], a[3] - a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12],
+                               law, update, friction)
+        for k in ti.static(range(LANES)):
+            for col in ti.static(range(6)):
+                lanes[LANES * q + k, col] = out[col][k]
+
+
+@FLOAT64
+@pytest.mark.parametrize("friction", [0, 1, 2])
+@pytest.mark.parametrize("update", [0, 1])
+def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update, rng, taichi_init):
+    """pair_force_lanes (four pairs per vector instruction) against pair_force pair by pair, bit for bit:
+    pairs that stick, slide on the Coulomb cap, have ξ = 0 on the cap (setup: F_t = 0), a zero normal
+    force (F_n = 0: any F_t is capped) and non-finite inputs (NaN, coincident centres), lanes mixed."""
+    ncase = 4 * 400
+    inp = np.zeros((ncase, 13))
+    for c in range(ncase):
+        ri, rj, d, xi = random_touching_pair(rng)
+        mi, mj = m_sphere(ri), m_sphere(rj)
+        inp[c] = [*d, *rng.normal(0, 1, 2), *rng.normal(0, 1, 2), *rng.normal(0, 2, 2), ri, rj, mi * mj / (mi + mj),
+                  *xi]
+        kind = rng.integers(8)
+        if kind == 0:  # ξ = 0 (on the cap only through the damping, γ_t > 0)
+            inp[c, 11:13] = 0.0
+        elif kind == 1:  # touching exactly: δ = 0, and no normal velocity: F_n = 0
+            inp[c, 0:2] = (ri + rj) * np.array([1.0, 0.0])
+            inp[c, 2:6] = [0.0, 0.3, 0.0, 0.0]
+        elif kind == 2:
+            inp[c, rng.integers(13)] = np.nan
+        elif kind == 3:  # coincident centres: r = 0
+            inp[c, 0:2] = 0.0
+    one, lanes = np.zeros((ncase, 6)), np.zeros((ncase, 6))
+    _pairs_one_by_one_and_in_lanes(inp, one, lanes, KN, 2 / 7 * KN, GN, 1.7 if friction == 2 else 0.0, 0.5, 1e-3,
+                                   update, friction)
+    assert np.array_equal(one.view(np.uint64), lanes.view(np.uint64))  # the same bits, NaN payloads and -0 alike
+    # every regime was there (with friction: sticking and capped finite pairs)
+    finite = np.isfinite(one).all(axis=1)
+    assert finite.sum() > ncase // 2 and (~finite).sum() > ncase // 20
+    if friction:
+        d = inp[:, 0:2]
+        fn = np.abs(np.einsum("ij,ij->i", one[:, 0:2], d)) / np.linalg.norm(d, axis=1)
+        ft = np.linalg.norm(one[:, 0:2] - (np.einsum("ij,ij->i", one[:, 0:2], d) / one[:, 5])[:, None] * d, axis=1)
+        with np.errstate(invalid="ignore"):
+            on_cap = finite & (fn > 0) & np.isclose(ft, 0.5 * fn, rtol=1e-9)
+            inside = finite & (ft < 0.5 * fn * (1 - 1e-6))
+        assert on_cap.sum() > 50 and inside.sum() > 50
 
 
 def _collision_pair(scene_factory, sim_factory, shift):

@@ -77,9 +77,10 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         rsht = (xi_new[0] * d[0] + xi_new[1] * d[1]) * rsqinv
         if ti.static(update_history):
             xi_new = xi_new - rsht * d
-        fs = -(kt * xi_new)
+        fs = (-kt) * xi_new  # = −(k_t ξ) bit for bit: rounding is symmetric in the sign
         if ti.static(friction == 2):
-            fs = -(kt * xi_new + meff * gamma_t * vtr)
+            fsum = kt * xi_new + meff * gamma_t * vtr
+            fs = vec2(-fsum[0], -fsum[1])
         fs2 = fs.dot(fs)
         fn = mu * ti.abs(ccel * r)
         # LAMMPS caps where sqrt(fs²) > fn. Far below the cap (fs² < fn² (1 − 10⁻¹²): sqrt(fs²) < fn by ~10⁴ ulp,
@@ -101,6 +102,92 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
     return force, tor3, xi_new
 
 
+#: touching pairs per :func:`pair_force_lanes` call: four float64 lanes fill a 256-bit AVX register
+LANES = 4
+
+
+@ti.func
+def lanes_of(value):
+    """A ti.Vector of LANES copies of ``value``."""
+    return ti.Vector([value, value, value, value])
+
+
+@ti.func
+def pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.template(),
+                     update_history: ti.template(), friction: ti.template()):
+    """:func:`pair_force` for LANES touching pairs at once, each argument a ti.Vector over the pairs.
+
+    Args:
+        dx, dy: del = x_i − x_j per pair (its two components); vrx, vry: v_i − v_j.
+        wi, wj, ri, rj, meff, hx, hy: ω_z, R, m_eff and the history ξ (components) per pair.
+        law, update_history, friction: as :func:`pair_force`.
+
+    Returns:
+        (F_x, F_y, tor3, ξ_x, ξ_y, r²) per pair.
+
+    Each lane does :func:`pair_force`'s operations in its order, so each lane's result is
+    :func:`pair_force`'s to the bit (``tests/test_contacts.py``). Kernels compiled with
+    ``real_matrix_scalarize`` off (the CPU, :mod:`taichi_gran._taichi`) keep a ti.Vector as an LLVM
+    vector: one AVX instruction does four pairs' square roots, divisions and products. Two forms
+    are not written as in :func:`pair_force`:
+
+    * the Coulomb cap is a select per lane instead of a branch, with √(F_t²) taken in every lane:
+      :func:`pair_force`'s pre-test only skips a square root where it is not needed, and the cap's
+      decision is the same (√(F_t²) > F_n);
+    * |ccel·r| is taken lane by lane and a vector's negation is written as a product by −1 or per
+      component: Taichi 1.7 fails to compile ``ti.abs`` and the unary minus of a vector.
+    """
+    kn, kt, gamma_n, gamma_t, mu, dt = law
+    rsq = dx * dx + dy * dy
+    r = ti.sqrt(rsq)
+    rinv = 1.0 / r
+    rsqinv = 1.0 / rsq
+    vnnr = vrx * dx + vry * dy
+    damp = meff * gamma_n * vnnr * rsqinv
+    ccel = kn * (ri + rj - r) * rinv - damp
+    fsx = lanes_of(0.0)
+    fsy = lanes_of(0.0)
+    tor3 = 0.0 * r
+    if ti.static(friction):
+        vtx = vrx - dx * vnnr * rsqinv
+        vty = vry - dy * vnnr * rsqinv
+        wr3 = (ri * wi + rj * wj) * rinv
+        vtrx = vtx + dy * wr3
+        vtry = vty - dx * wr3
+        if ti.static(update_history):
+            hx = hx + vtrx * dt
+            hy = hy + vtry * dt
+        shrmag2 = hx * hx + hy * hy
+        rsht = (hx * dx + hy * dy) * rsqinv
+        if ti.static(update_history):
+            hx = hx - rsht * dx
+            hy = hy - rsht * dy
+        fsx = (-kt) * hx
+        fsy = (-kt) * hy
+        if ti.static(friction == 2):
+            fsx = (kt * hx + meff * gamma_t * vtrx) * -1.0
+            fsy = (kt * hy + meff * gamma_t * vtry) * -1.0
+        fs2 = fsx * fsx + fsy * fsy
+        y = ccel * r
+        fn = lanes_of(0.0)
+        for k in ti.static(range(LANES)):
+            fn[k] = mu * ti.abs(y[k])
+        fsmag = ti.sqrt(fs2)
+        capped = fsmag > fn
+        sliding = capped & (shrmag2 != 0.0)  # on the cap with ξ = 0 (setup only): F_t = 0
+        scale = fn / fsmag
+        if ti.static(friction == 2):
+            hx = ti.select(sliding, scale * (hx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt, hx)
+            hy = ti.select(sliding, scale * (hy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt, hy)
+        else:
+            hx = ti.select(sliding, scale * hx, hx)
+            hy = ti.select(sliding, scale * hy, hy)
+        fsx = ti.select(capped, ti.select(sliding, fsx * scale, 0.0), fsx)
+        fsy = ti.select(capped, ti.select(sliding, fsy * scale, 0.0), fsy)
+        tor3 = rinv * (dx * fsy - dy * fsx)
+    return dx * ccel + fsx, dy * ccel + fsy, tor3, hx, hy, rsq
+
+
 @ti.func
 def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti.template()):
     """Tangential plate contact of one particle (surface system), updating its history.
@@ -116,7 +203,8 @@ def plate_force(v: vec2, m, xi: vec2, kt, gamma_t, mu, g, dt, update_history: ti
     if ti.static(update_history):
         xi_new = xi + v * dt
     shrmag2 = xi_new.dot(xi_new)
-    fs = -(kt * xi_new + m * gamma_t * v)
+    fsum = kt * xi_new + m * gamma_t * v
+    fs = vec2(-fsum[0], -fsum[1])  # (a vector's unary minus: see lanes)
     fsmag = ti.sqrt(fs.dot(fs))
     fn = mu * m * g
     if fsmag > fn:

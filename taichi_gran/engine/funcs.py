@@ -11,7 +11,7 @@ from typing import Any, NamedTuple
 
 import taichi as ti
 
-from .contacts import ContactLaw, pair_force, plate_force
+from .contacts import LANES, ContactLaw, lanes_of, pair_force, pair_force_lanes, plate_force
 from .model import box_lengths, candidate_skin, contact_law, max_overlap, plate_law, skin
 from .neighbours import build_half_list, gather_candidates, min_image
 from .status import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, ST_ERR_PARTICLE, ST_ERR_STEP,
@@ -116,7 +116,14 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
             nl.hist[2 * e] = 0.0
             nl.hist[2 * e + 1] = 0.0
         end += ti.cast(touch, ti.i32)
-    for c in range(start, end):
+    # LANES touching pairs at a time (one vector instruction for their square roots, divisions, ...), the rest
+    # one by one; the pairs' forces are added in the list's order either way
+    full = (end - start) // LANES
+    for q in range(full):
+        pair = contact_forces(start + LANES * q, p, nl, pairs, law, update_history, terms)
+        for k in ti.static(range(LANES)):
+            apply_contact(pair[k], p, nl, stats, sb, hi, step, max_ovl, terms, spill, spill_base)
+    for c in range(start + LANES * full, end):
         apply_contact(contact_force(c, p, nl, pairs, law, update_history, terms), p, nl, stats, sb, hi, step,
                       max_ovl, terms, spill, spill_base)
 
@@ -136,6 +143,41 @@ def contact_force(c, p: ti.template(), nl: ti.template(), pairs: ti.template(), 
     F, tor3, hist = pair_force(d, rsq, vec2(p.v[2 * i], p.v[2 * i + 1]), vec2(p.v[2 * j], p.v[2 * j + 1]),
                                p.w[i], p.w[j], ri, rj, nl.meff[e], hist, law, update_history, terms.friction)
     return ti.static(TouchingPair(i=i, e=e, j=j, ri=ri, rj=rj, rsq=rsq, F=F, tor3=tor3, hist=hist))
+
+
+@ti.func
+def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template(), law: ti.template(),
+                   update_history: ti.template(), terms: ti.template()):
+    """The pair law for touching pairs c0 .. c0 + LANES − 1 of the compact list (:func:`pair_force_lanes`),
+    as LANES :class:`TouchingPair` tuples: each the bits :func:`contact_force` gives for it."""
+    ii = ti.Vector([0, 0, 0, 0])
+    ee = ti.Vector([0, 0, 0, 0])
+    jj = ti.Vector([0, 0, 0, 0])
+    dx, dy, vrx, vry = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
+    ri, rj, meff = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
+    wi, wj, hx, hy = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
+    for k in ti.static(range(LANES)):
+        c = c0 + k
+        i = pairs.touching[3 * c]
+        e = pairs.touching[3 * c + 1]
+        j = pairs.touching[3 * c + 2]
+        ii[k], ee[k], jj[k] = i, e, j
+        dx[k] = pairs.touching_del[2 * c]
+        dy[k] = pairs.touching_del[2 * c + 1]
+        vrx[k] = p.v[2 * i] - p.v[2 * j]
+        vry[k] = p.v[2 * i + 1] - p.v[2 * j + 1]
+        ri[k] = p.radius[i]
+        rj[k] = p.radius[j]
+        meff[k] = nl.meff[e]
+        if ti.static(terms.friction):
+            wi[k] = p.w[i]
+            wj[k] = p.w[j]
+            hx[k] = pairs.touching_hist[2 * c]
+            hy[k] = pairs.touching_hist[2 * c + 1]
+    fx, fy, tor3, hx, hy, rsq = pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law,
+                                                 update_history, terms.friction)
+    return ti.static([TouchingPair(i=ii[k], e=ee[k], j=jj[k], ri=ri[k], rj=rj[k], rsq=rsq[k], F=vec2(fx[k], fy[k]),
+                                   tor3=tor3[k], hist=vec2(hx[k], hy[k])) for k in range(LANES)])
 
 
 @ti.func
