@@ -162,7 +162,8 @@ def test_sliding_contact_sticks_below_and_slides_at_coulomb_limit(taichi_init):
 @ti.kernel
 def _pairs_one_by_one_and_in_lanes(inp: ti.types.ndarray(), one: ti.types.ndarray(), lanes: ti.types.ndarray(),
                                    kn: float, kt: float, gn: float, gt: float, mu: float, dt: float,
-                                   update: ti.template(), friction: ti.template()):
+                                   update: ti.template(), friction: ti.template(), scalarized: ti.template()):
+    # (``scalarized`` only makes a kernel of its own for each compile option, see the test)
     law = ti.static(ContactLaw(kn, kt, gn, gt, mu, dt))
     for c in range(inp.shape[0]):
         d = ti.math.vec2(inp[c, 0], inp[c, 1])
@@ -180,12 +181,16 @@ def _pairs_one_by_one_and_in_lanes(inp: ti.types.ndarray(), one: ti.types.ndarra
 
 
 @FLOAT64
+@pytest.mark.parametrize("scalarized", [False, True], ids=["vectors", "scalarized"])
 @pytest.mark.parametrize("friction", [0, 1, 2])
 @pytest.mark.parametrize("update", [0, 1])
-def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update, rng, taichi_init):
+def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update, scalarized, rng, taichi_init):
     """pair_force_lanes (four pairs per vector instruction) against pair_force pair by pair, bit for bit:
     pairs that stick, slide on the Coulomb cap, have ξ = 0 on the cap (setup: F_t = 0), a zero normal
-    force (F_n = 0: any F_t is capped) and non-finite inputs (NaN, coincident centres), lanes mixed."""
+    force (F_n = 0: any F_t is capped) and non-finite inputs (NaN, coincident centres), lanes mixed.
+    Compiled as LLVM vectors (the CPU's setting) and with Taichi's default, every vector split into
+    scalars (the GPU's)."""
+    cfg = ti.lang.impl.current_cfg()
     ncase = 4 * 400
     inp = np.zeros((ncase, 13))
     for c in range(ncase):
@@ -204,9 +209,18 @@ def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update
         elif kind == 3:  # coincident centres: r = 0
             inp[c, 0:2] = 0.0
     one, lanes = np.zeros((ncase, 6)), np.zeros((ncase, 6))
-    _pairs_one_by_one_and_in_lanes(inp, one, lanes, KN, 2 / 7 * KN, GN, 1.7 if friction == 2 else 0.0, 0.5, 1e-3,
-                                   update, friction)
-    assert np.array_equal(one.view(np.uint64), lanes.view(np.uint64))  # the same bits, NaN payloads and -0 alike
+    was = cfg.real_matrix_scalarize
+    cfg.real_matrix_scalarize = scalarized or was  # read when the kernel is compiled, i.e. at its first call
+    try:
+        _pairs_one_by_one_and_in_lanes(inp, one, lanes, KN, 2 / 7 * KN, GN, 1.7 if friction == 2 else 0.0, 0.5,
+                                       1e-3, update, friction, int(scalarized))
+    finally:
+        cfg.real_matrix_scalarize = was
+    # the same bits (−0 and +0 told apart), NaN where the other is NaN: the sign of a NaN made by arithmetic is
+    # not IEEE's to say, and follows whichever operand order the compiler picks (it differs in the scalarized form)
+    nan = np.isnan(one)
+    assert np.array_equal(nan, np.isnan(lanes))
+    assert np.array_equal(one.view(np.uint64)[~nan], lanes.view(np.uint64)[~nan])
     # every regime was there (with friction: sticking and capped finite pairs)
     finite = np.isfinite(one).all(axis=1)
     assert finite.sum() > ncase // 2 and (~finite).sum() > ncase // 20

@@ -134,8 +134,9 @@ def pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.tem
     * the Coulomb cap is a select per lane instead of a branch, with √(F_t²) taken in every lane:
       :func:`pair_force`'s pre-test only skips a square root where it is not needed, and the cap's
       decision is the same (√(F_t²) > F_n);
-    * |ccel·r| is taken lane by lane and a vector's negation is written as a product by −1 or per
-      component: Taichi 1.7 fails to compile ``ti.abs`` and the unary minus of a vector.
+    * |ccel·r| and −(k_t ξ + m_eff γ_t v_tr) are taken lane by lane, and −(k_t ξ) is written (−k_t)·ξ
+      (the same bits: rounding is symmetric in the sign): Taichi 1.7 fails to compile ``ti.abs`` and the
+      unary minus of a vector.
     """
     kn, kt, gamma_n, gamma_t, mu, dt = law
     rsq = dx * dx + dy * dy
@@ -165,8 +166,11 @@ def pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.tem
         fsx = (-kt) * hx
         fsy = (-kt) * hy
         if ti.static(friction == 2):
-            fsx = (kt * hx + meff * gamma_t * vtrx) * -1.0
-            fsy = (kt * hy + meff * gamma_t * vtry) * -1.0
+            sx = kt * hx + meff * gamma_t * vtrx
+            sy = kt * hy + meff * gamma_t * vtry
+            for k in ti.static(range(LANES)):  # (a vector's unary minus does not compile)
+                fsx[k] = -sx[k]
+                fsy[k] = -sy[k]
         fs2 = fsx * fsx + fsy * fsy
         y = ccel * r
         fn = lanes_of(0.0)
