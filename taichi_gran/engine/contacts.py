@@ -109,7 +109,7 @@ LANES = 4
 @ti.func
 def lanes_of(value):
     """A ti.Vector of LANES copies of ``value``."""
-    return ti.Vector([value, value, value, value])
+    return ti.Vector([value for _ in ti.static(range(LANES))])
 
 
 @ti.func

@@ -73,7 +73,8 @@ def pair_forces(p: ti.template(), m: ti.template(), nl: ti.template(), pairs: ti
        there is no branch. The table's ξ of every candidate is zeroed, so a pair that does not
        touch keeps 0 (LAMMPS).
     2. over the touching pairs: the pair law, +F on i and −F on j, and the
-       updated ξ back into the table.
+       updated ξ back into the table. The law runs on LANES pairs at a time in vector lanes
+       (:func:`contact_forces`, the same bits as one at a time), the remainder one by one.
 
     Every f[i] sees the same operations in the same order as in one nested loop over the
     list (serial: deterministic); entries that are not candidates do not touch and add
@@ -150,9 +151,7 @@ def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template()
                    update_history: ti.template(), terms: ti.template()):
     """The pair law for touching pairs c0 .. c0 + LANES − 1 of the compact list (:func:`pair_force_lanes`),
     as LANES :class:`TouchingPair` tuples: each the bits :func:`contact_force` gives for it."""
-    ii = ti.Vector([0, 0, 0, 0])
-    ee = ti.Vector([0, 0, 0, 0])
-    jj = ti.Vector([0, 0, 0, 0])
+    ii, ee, jj = lanes_of(0), lanes_of(0), lanes_of(0)
     dx, dy, vrx, vry = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
     ri, rj, meff = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
     wi, wj, hx, hy = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
