@@ -8,7 +8,9 @@ current engine is faster) and checks that both end bit-identical.
     git worktree add /tmp/baseline <commit>
     python benchmarks/engine_ab.py /tmp/baseline --pairs 40
 
-Run it on a quiet machine (nothing else on the cores).
+Run it on a quiet machine (nothing else on the cores). Both versions run under the current package's
+``ti.init``: for a change of Taichi's compile options, or a baseline from before 02ecfb3 (whose vector
+negations Taichi 1.7 cannot compile with ``real_matrix_scalarize`` off), use ``engine_side_by_side.py``.
 """
 from __future__ import annotations
 

@@ -187,18 +187,19 @@ def _pairs_one_by_one_and_in_lanes(inp: ti.types.ndarray(), one: ti.types.ndarra
 def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update, scalarized, rng, taichi_init):
     """pair_force_lanes (four pairs per vector instruction) against pair_force pair by pair, bit for bit:
     pairs that stick, slide on the Coulomb cap, have ξ = 0 on the cap (setup: F_t = 0), a zero normal
-    force (F_n = 0: any F_t is capped) and non-finite inputs (NaN, coincident centres), lanes mixed.
+    force (F_n = 0: any F_t is capped), F_n² overflowing or subnormal (where the cap's pre-test decides) and
+    non-finite inputs (NaN, coincident centres), lanes mixed.
     Compiled as LLVM vectors (the CPU's setting) and with Taichi's default, every vector split into
     scalars (the GPU's)."""
     cfg = ti.lang.impl.current_cfg()
-    ncase = 4 * 400
+    ncase = LANES * 400
     inp = np.zeros((ncase, 13))
     for c in range(ncase):
         ri, rj, d, xi = random_touching_pair(rng)
         mi, mj = m_sphere(ri), m_sphere(rj)
         inp[c] = [*d, *rng.normal(0, 1, 2), *rng.normal(0, 1, 2), *rng.normal(0, 2, 2), ri, rj, mi * mj / (mi + mj),
                   *xi]
-        kind = rng.integers(8)
+        kind = rng.integers(10)
         if kind == 0:  # ξ = 0 (on the cap only through the damping, γ_t > 0)
             inp[c, 11:13] = 0.0
         elif kind == 1:  # touching exactly: δ = 0, and no normal velocity: F_n = 0
@@ -208,6 +209,14 @@ def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update
             inp[c, rng.integers(13)] = np.nan
         elif kind == 3:  # coincident centres: r = 0
             inp[c, 0:2] = 0.0
+        elif kind == 4:  # F_n² and F_t² overflow to inf: the cap's pre-test decides (not capped)
+            inp[c, 2] = 1e160 * np.sign(inp[c, 0])
+            inp[c, 11:13] *= 1e165
+        elif kind == 5:  # F_n² subnormal: δ = 0 and a tiny normal velocity, a tiny history
+            inp[c, 0:2] = (ri + rj) * np.array([1.0, 0.0])
+            inp[c, 2:6] = [1e-158, 0.0, 0.0, 0.0]
+            inp[c, 6:8] = 0.0
+            inp[c, 11:13] = [0.0, 1e-159 * rng.uniform(0.5, 2.0)]
     one, lanes = np.zeros((ncase, 6)), np.zeros((ncase, 6))
     was = cfg.real_matrix_scalarize
     cfg.real_matrix_scalarize = scalarized or was  # read when the kernel is compiled, i.e. at its first call
@@ -225,10 +234,11 @@ def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update
     finite = np.isfinite(one).all(axis=1)
     assert finite.sum() > ncase // 2 and (~finite).sum() > ncase // 20
     if friction:
-        d = inp[:, 0:2]
-        fn = np.abs(np.einsum("ij,ij->i", one[:, 0:2], d)) / np.linalg.norm(d, axis=1)
-        ft = np.linalg.norm(one[:, 0:2] - (np.einsum("ij,ij->i", one[:, 0:2], d) / one[:, 5])[:, None] * d, axis=1)
-        with np.errstate(invalid="ignore"):
+        with np.errstate(all="ignore"):  # the NaN, the overflowing and the subnormal pairs
+            d = inp[:, 0:2]
+            fn = np.abs(np.einsum("ij,ij->i", one[:, 0:2], d)) / np.linalg.norm(d, axis=1)
+            ft = np.linalg.norm(one[:, 0:2] - (np.einsum("ij,ij->i", one[:, 0:2], d) / one[:, 5])[:, None] * d,
+                                axis=1)
             on_cap = finite & (fn > 0) & np.isclose(ft, 0.5 * fn, rtol=1e-9)
             inside = finite & (ft < 0.5 * fn * (1 - 1e-6))
         assert on_cap.sum() > 50 and inside.sum() > 50

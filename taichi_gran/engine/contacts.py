@@ -85,7 +85,8 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
         fn = mu * ti.abs(ccel * r)
         # LAMMPS caps where sqrt(fs²) > fn. Far below the cap (fs² < fn² (1 − 10⁻¹²): sqrt(fs²) < fn by ~10⁴ ulp,
         # beyond any rounding) that is false, so the sqrt is only taken near or on the cap: the same decision
-        # and the same bits, one sqrt fewer for almost every contact. NaN fails both tests, as in LAMMPS.
+        # and the same bits, one sqrt fewer for almost every contact, unless fn² overflows (|F_n| > 1e154) or
+        # is subnormal (|F_n| < 1e-154). NaN fails both tests, as in LAMMPS.
         if fs2 > (fn * fn) * (1.0 - 1e-12):
             fsmag = ti.sqrt(fs2)
             if fsmag > fn:
@@ -98,7 +99,11 @@ def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2,
                 else:
                     fs = vec2(0.0, 0.0)
         tor3 = rinv * (d[0] * fs[1] - d[1] * fs[0])
-    force = vec2(d[0] * ccel + fs[0], d[1] * ccel + fs[1])
+    force = vec2(d[0] * ccel, d[1] * ccel)
+    if ti.static(friction):
+        force = vec2(d[0] * ccel + fs[0], d[1] * ccel + fs[1])
+    # (without friction F_t is no term at all: adding a constant +0 would be kept or dropped as the compiler
+    # folds it, and the sign of a zero F with it; the sums of f start at +0, where ±0 adds nothing either way)
     return force, tor3, xi_new
 
 
@@ -128,15 +133,15 @@ def pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.tem
     Each lane does :func:`pair_force`'s operations in its order, so each lane's result is
     :func:`pair_force`'s to the bit (``tests/test_contacts.py``). Kernels compiled with
     ``real_matrix_scalarize`` off (the CPU, :mod:`taichi_gran._taichi`) keep a ti.Vector as an LLVM
-    vector: one AVX instruction does four pairs' square roots, divisions and products. Two forms
-    are not written as in :func:`pair_force`:
+    vector: one AVX instruction does four pairs' square roots, divisions and products. What is not
+    written as in :func:`pair_force`:
 
-    * the Coulomb cap is a select per lane instead of a branch, with √(F_t²) taken in every lane:
-      :func:`pair_force`'s pre-test only skips a square root where it is not needed, and the cap's
-      decision is the same (√(F_t²) > F_n);
+    * the Coulomb cap is a select per lane instead of a branch, with √(F_t²) taken in every lane; the
+      decision is :func:`pair_force`'s, pre-test included (F_t² > F_n² (1 − 10⁻¹²) and √(F_t²) > F_n),
+      which differs from √(F_t²) > F_n alone only where F_n² overflows or is subnormal;
     * |ccel·r| and −(k_t ξ + m_eff γ_t v_tr) are taken lane by lane, and −(k_t ξ) is written (−k_t)·ξ
-      (the same bits: rounding is symmetric in the sign): Taichi 1.7 fails to compile ``ti.abs`` and the
-      unary minus of a vector.
+      (the same bits: rounding is symmetric in the sign): Taichi 1.7 fails to compile ``ti.abs``, the
+      unary minus and ``ti.cast`` of a comparison on a vector.
     """
     kn, kt, gamma_n, gamma_t, mu, dt = law
     rsq = dx * dx + dy * dy
@@ -172,24 +177,25 @@ def pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.tem
                 fsx[k] = -sx[k]
                 fsy[k] = -sy[k]
         fs2 = fsx * fsx + fsy * fsy
-        y = ccel * r
+        ccel_r = ccel * r
         fn = lanes_of(0.0)
         for k in ti.static(range(LANES)):
-            fn[k] = mu * ti.abs(y[k])
+            fn[k] = mu * ti.abs(ccel_r[k])
         fsmag = ti.sqrt(fs2)
-        capped = fsmag > fn
-        sliding = capped & (shrmag2 != 0.0)  # on the cap with ξ = 0 (setup only): F_t = 0
+        capped = (fs2 > (fn * fn) * (1.0 - 1e-12)) & (fsmag > fn)
+        rescale = capped & (shrmag2 != 0.0)  # capped with ξ = 0 (setup only): F_t = 0 instead
         scale = fn / fsmag
         if ti.static(friction == 2):
-            hx = ti.select(sliding, scale * (hx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt, hx)
-            hy = ti.select(sliding, scale * (hy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt, hy)
+            hx = ti.select(rescale, scale * (hx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt, hx)
+            hy = ti.select(rescale, scale * (hy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt, hy)
         else:
-            hx = ti.select(sliding, scale * hx, hx)
-            hy = ti.select(sliding, scale * hy, hy)
-        fsx = ti.select(capped, ti.select(sliding, fsx * scale, 0.0), fsx)
-        fsy = ti.select(capped, ti.select(sliding, fsy * scale, 0.0), fsy)
+            hx = ti.select(rescale, scale * hx, hx)
+            hy = ti.select(rescale, scale * hy, hy)
+        fsx = ti.select(capped, ti.select(rescale, fsx * scale, 0.0), fsx)
+        fsy = ti.select(capped, ti.select(rescale, fsy * scale, 0.0), fsy)
         tor3 = rinv * (dx * fsy - dy * fsx)
-    return dx * ccel + fsx, dy * ccel + fsy, tor3, hx, hy, rsq
+        return dx * ccel + fsx, dy * ccel + fsy, tor3, hx, hy, rsq
+    return dx * ccel, dy * ccel, tor3, hx, hy, rsq  # (as in pair_force: no F_t to add)
 
 
 @ti.func

@@ -151,7 +151,7 @@ def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template()
                    update_history: ti.template(), terms: ti.template()):
     """The pair law for touching pairs c0 .. c0 + LANES − 1 of the compact list (:func:`pair_force_lanes`),
     as LANES :class:`TouchingPair` tuples: each the bits :func:`contact_force` gives for it."""
-    ii, ee, jj = lanes_of(0), lanes_of(0), lanes_of(0)
+    owner, entry, partner = lanes_of(0), lanes_of(0), lanes_of(0)
     dx, dy, vrx, vry = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
     ri, rj, meff = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
     wi, wj, hx, hy = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
@@ -160,7 +160,7 @@ def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template()
         i = pairs.touching[3 * c]
         e = pairs.touching[3 * c + 1]
         j = pairs.touching[3 * c + 2]
-        ii[k], ee[k], jj[k] = i, e, j
+        owner[k], entry[k], partner[k] = i, e, j
         dx[k] = pairs.touching_del[2 * c]
         dy[k] = pairs.touching_del[2 * c + 1]
         vrx[k] = p.v[2 * i] - p.v[2 * j]
@@ -175,7 +175,7 @@ def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template()
             hy[k] = pairs.touching_hist[2 * c + 1]
     fx, fy, tor3, hx, hy, rsq = pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law,
                                                  update_history, terms.friction)
-    return ti.static([TouchingPair(i=ii[k], e=ee[k], j=jj[k], ri=ri[k], rj=rj[k], rsq=rsq[k], F=vec2(fx[k], fy[k]),
+    return ti.static([TouchingPair(i=owner[k], e=entry[k], j=partner[k], ri=ri[k], rj=rj[k], rsq=rsq[k], F=vec2(fx[k], fy[k]),
                                    tor3=tor3[k], hist=vec2(hx[k], hy[k])) for k in range(LANES)])
 
 
