@@ -63,7 +63,7 @@ def ensure_init(arch: str = "cpu", precision: str = "float64", threads: int | No
     )
     if arch == "cpu":
         # a ti.Vector stays an LLVM vector: the pair law runs on four pairs per AVX instruction
-        # (engine/contacts.py: pair_force_lanes; 1.34 x on one core, the same bits)
+        # (engine/contacts.py: pair_law in lanes; 1.34 x on one core, the same bits)
         kwargs["real_matrix_scalarize"] = False
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from taichi_gran.engine.contacts import LANES, ContactLaw, pair_force, pair_force_lanes
+from taichi_gran.engine.contacts import LANES, ContactLaw, pair_force, pair_law
 
 KN, GN = 1000.0, 0.5
 # tolerances of float64 round-off (in float32 a step of Δt = 1e-5 moves a disk near x = 6 by ~10 ulp only)
@@ -173,11 +173,13 @@ def _pairs_one_by_one_and_in_lanes(inp: ti.types.ndarray(), one: ti.types.ndarra
         one[c, 0], one[c, 1], one[c, 2], one[c, 3], one[c, 4], one[c, 5] = F[0], F[1], tor3, xi[0], xi[1], d.dot(d)
     for q in range(inp.shape[0] // LANES):
         a = [ti.Vector([inp[LANES * q + k, col] for k in ti.static(range(LANES))]) for col in ti.static(range(13))]
-        out = pair_force_lanes(a[0], a[1], a[2] - a[4], a[3] - a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12],
-                               law, update, friction)
+        rsq = a[0] * a[0] + a[1] * a[1]
+        out = pair_law(a[0], a[1], rsq, a[2] - a[4], a[3] - a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12],
+                       law, update, friction, LANES)
         for k in ti.static(range(LANES)):
-            for col in ti.static(range(6)):
+            for col in ti.static(range(5)):
                 lanes[LANES * q + k, col] = out[col][k]
+            lanes[LANES * q + k, 5] = rsq[k]
 
 
 @FLOAT64
@@ -185,7 +187,7 @@ def _pairs_one_by_one_and_in_lanes(inp: ti.types.ndarray(), one: ti.types.ndarra
 @pytest.mark.parametrize("friction", [0, 1, 2])
 @pytest.mark.parametrize("update", [0, 1])
 def test_pair_law_in_lanes_gives_the_bits_of_one_pair_at_a_time(friction, update, scalarized, rng, taichi_init):
-    """pair_force_lanes (four pairs per vector instruction) against pair_force pair by pair, bit for bit:
+    """pair_law in lanes (four pairs per vector instruction) against pair_force pair by pair, bit for bit:
     pairs that stick, slide on the Coulomb cap, have ξ = 0 on the cap (setup: F_t = 0), a zero normal
     force (F_n = 0: any F_t is capped), F_n² overflowing or subnormal (where the cap's pre-test decides) and
     non-finite inputs (NaN, coincident centres), lanes mixed.

@@ -37,77 +37,26 @@ class ContactLaw(NamedTuple):
 @ti.func
 def pair_force(d: vec2, rsq, vi: vec2, vj: vec2, wi, wj, ri, rj, meff, xi: vec2, law: ti.template(),
                update_history: ti.template(), friction: ti.template()):
-    """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²).
+    """Force on i from j for one touching pair (caller checks r² < (R_i+R_j)²): :func:`pair_law` on vec2s.
 
     Args:
         d: del = x_i − x_j (minimum image); rsq = d·d.
         vi, vj, wi, wj: velocities and ω_z (half-step values inside a step).
         ri, rj: radii; meff: m_i m_j/(m_i + m_j) (the caller may cache it per list entry).
         xi: the stored tangential history ξ of the pair (owner i's sign convention).
-        law: the coefficients (:class:`ContactLaw`).
-        update_history: static; 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
-        friction: static; 0 drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too),
-            1 has no tangential damping (γ_t = 0, the paper's case: the terms in γ_t are exactly
-            zero, so leaving them out changes no bit and saves ~7 % of a step), 2 the full law.
+        law, update_history, friction: as :func:`pair_law`.
 
     Returns:
         (F, tor3, xi_new): force on i (−F on j), τ_z contribution per unit radius
         (τ_i −= R_i·tor3, τ_j −= R_j·tor3), and the updated history.
     """
-    kn, kt, gamma_n, gamma_t, mu, dt = law
-    r = ti.sqrt(rsq)
-    rinv = 1.0 / r
-    rsqinv = 1.0 / rsq
     vr = vi - vj
-    vnnr = vr[0] * d[0] + vr[1] * d[1]
-    damp = meff * gamma_n * vnnr * rsqinv
-    ccel = kn * (ri + rj - r) * rinv - damp
-    fs = vec2(0.0, 0.0)
-    tor3 = 0.0 * r
-    xi_new = xi
-    if ti.static(friction):
-        vn = vec2(d[0] * vnnr * rsqinv, d[1] * vnnr * rsqinv)
-        vt = vr - vn
-        wr3 = (ri * wi + rj * wj) * rinv
-        # LAMMPS: vtr1 = vt1 - (delz*wr2 - dely*wr3), vtr2 = vt2 - (delx*wr3 - delz*wr1), z terms are 0.
-        vtr = vec2(vt[0] + d[1] * wr3, vt[1] - d[0] * wr3)
-        if ti.static(update_history):
-            xi_new = xi_new + vtr * dt
-        shrmag2 = xi_new.dot(xi_new)  # LAMMPS tests shrmag = sqrt(.) != 0: the same as shrmag² != 0
-        rsht = (xi_new[0] * d[0] + xi_new[1] * d[1]) * rsqinv
-        if ti.static(update_history):
-            xi_new = xi_new - rsht * d
-        fs = (-kt) * xi_new  # = −(k_t ξ) bit for bit: rounding is symmetric in the sign
-        if ti.static(friction == 2):
-            fsum = kt * xi_new + meff * gamma_t * vtr
-            fs = vec2(-fsum[0], -fsum[1])
-        fs2 = fs.dot(fs)
-        fn = mu * ti.abs(ccel * r)
-        # LAMMPS caps where sqrt(fs²) > fn. Far below the cap (fs² < fn² (1 − 10⁻¹²): sqrt(fs²) < fn by ~10⁴ ulp,
-        # beyond any rounding) that is false, so the sqrt is only taken near or on the cap: the same decision
-        # and the same bits, one sqrt fewer for almost every contact, unless fn² overflows (|F_n| > 1e154) or
-        # is subnormal (|F_n| < 1e-154). NaN fails both tests, as in LAMMPS.
-        if fs2 > (fn * fn) * (1.0 - 1e-12):
-            fsmag = ti.sqrt(fs2)
-            if fsmag > fn:
-                if shrmag2 != 0.0:
-                    if ti.static(friction == 2):
-                        xi_new = (fn / fsmag) * (xi_new + meff * gamma_t * vtr / kt) - meff * gamma_t * vtr / kt
-                    else:
-                        xi_new = (fn / fsmag) * xi_new
-                    fs = fs * (fn / fsmag)
-                else:
-                    fs = vec2(0.0, 0.0)
-        tor3 = rinv * (d[0] * fs[1] - d[1] * fs[0])
-    force = vec2(d[0] * ccel, d[1] * ccel)
-    if ti.static(friction):
-        force = vec2(d[0] * ccel + fs[0], d[1] * ccel + fs[1])
-    # (without friction F_t is no term at all: adding a constant +0 would be kept or dropped as the compiler
-    # folds it, and the sign of a zero F with it; the sums of f start at +0, where ±0 adds nothing either way)
-    return force, tor3, xi_new
+    fx, fy, tor3, hx, hy = pair_law(d[0], d[1], rsq, vr[0], vr[1], wi, wj, ri, rj, meff, xi[0], xi[1], law,
+                                    update_history, friction, 0)
+    return vec2(fx, fy), tor3, vec2(hx, hy)
 
 
-#: touching pairs per :func:`pair_force_lanes` call: four float64 lanes fill a 256-bit AVX register
+#: touching pairs per vector in :func:`pair_law`'s lanes: four float64 lanes fill a 256-bit AVX register
 LANES = 4
 
 
@@ -118,84 +67,126 @@ def lanes_of(value):
 
 
 @ti.func
-def pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.template(),
-                     update_history: ti.template(), friction: ti.template()):
-    """:func:`pair_force` for LANES touching pairs at once, each argument a ti.Vector over the pairs.
+def lane_by_lane_abs(x, lanes: ti.template()):
+    """|x| of a scalar (``lanes`` 0) or of each of ``lanes`` lanes: Taichi 1.7 cannot compile ``ti.abs`` of a
+    vector whose matrices are not scalarized (:mod:`taichi_gran._taichi`)."""
+    y = x
+    if ti.static(lanes):
+        for k in ti.static(range(lanes)):
+            y[k] = ti.abs(x[k])
+    else:
+        y = ti.abs(x)
+    return y
+
+
+@ti.func
+def lane_by_lane_neg(x, lanes: ti.template()):
+    """−x of a scalar or lane by lane (the unary minus of such a vector does not compile either)."""
+    y = x
+    if ti.static(lanes):
+        for k in ti.static(range(lanes)):
+            y[k] = -x[k]
+    else:
+        y = -x
+    return y
+
+
+@ti.func
+def pair_law(dx, dy, rsq, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law: ti.template(),
+             update_history: ti.template(), friction: ti.template(), lanes: ti.template()):
+    """The pair law on components, for one pair (``lanes`` 0: scalars) or for ``lanes`` pairs at once (each
+    argument a ti.Vector over the pairs, one pair per lane).
 
     Args:
-        dx, dy: del = x_i − x_j per pair (its two components); vrx, vry: v_i − v_j.
-        wi, wj, ri, rj, meff, hx, hy: ω_z, R, m_eff and the history ξ (components) per pair.
-        law, update_history, friction: as :func:`pair_force`.
+        dx, dy: del = x_i − x_j; rsq = dx² + dy²; vrx, vry: v_i − v_j.
+        wi, wj, ri, rj, meff, hx, hy: ω_z, R, m_eff and the history ξ (components).
+        law: the coefficients (:class:`ContactLaw`).
+        update_history: static; 0 during setup (LAMMPS ``shearupdate`` off), 1 in a step.
+        friction: static; 0 drops the whole tangential part (μ = 0 gives F_t ≡ 0 in LAMMPS too),
+            1 has no tangential damping (γ_t = 0, the paper's case: the terms in γ_t are exactly
+            zero, so leaving them out changes no bit and saves ~7 % of a step), 2 the full law.
+        lanes: static; 0, or the vectors' length.
 
     Returns:
-        (F_x, F_y, tor3, ξ_x, ξ_y, r²) per pair.
+        (F_x, F_y, tor3, ξ_x, ξ_y): force on i (−F on j), τ_z per unit radius, the updated history.
 
-    Each lane does :func:`pair_force`'s operations in its order, so each lane's result is
-    :func:`pair_force`'s to the bit (``tests/test_contacts.py``). Kernels compiled with
-    ``real_matrix_scalarize`` off (the CPU, :mod:`taichi_gran._taichi`) keep a ti.Vector as an LLVM
-    vector: one AVX instruction does four pairs' square roots, divisions and products. What is not
-    written as in :func:`pair_force`:
-
-    * the Coulomb cap is a select per lane instead of a branch, with √(F_t²) taken in every lane; the
-      decision is :func:`pair_force`'s, pre-test included (F_t² > F_n² (1 − 10⁻¹²) and √(F_t²) > F_n),
-      which differs from √(F_t²) > F_n alone only where F_n² overflows or is subnormal;
-    * |ccel·r| and −(k_t ξ + m_eff γ_t v_tr) are taken lane by lane, and −(k_t ξ) is written (−k_t)·ξ
-      (the same bits: rounding is symmetric in the sign): Taichi 1.7 fails to compile ``ti.abs``, the
-      unary minus and ``ti.cast`` of a comparison on a vector.
+    One sequence of operations for both forms, so every lane has the bits of the scalar form
+    (``tests/test_contacts.py``). Kernels compiled with ``real_matrix_scalarize`` off (the CPU) keep a
+    ti.Vector an LLVM vector: one AVX instruction for four pairs' square roots, divisions and products.
+    The forms differ only in how the Coulomb cap is applied: a branch per pair, whose square root is only
+    taken near the cap, or a select per lane, with √(F_t²) taken in every lane; the decision is the same.
     """
     kn, kt, gamma_n, gamma_t, mu, dt = law
-    rsq = dx * dx + dy * dy
     r = ti.sqrt(rsq)
     rinv = 1.0 / r
     rsqinv = 1.0 / rsq
     vnnr = vrx * dx + vry * dy
     damp = meff * gamma_n * vnnr * rsqinv
     ccel = kn * (ri + rj - r) * rinv - damp
-    fsx = lanes_of(0.0)
-    fsy = lanes_of(0.0)
+    fx = dx * ccel  # (without friction F_t is no term at all, not a +0: the sign of a zero F would then
+    fy = dy * ccel  # depend on whether the compiler folds the + 0; the sums of f start at +0, where ±0 adds nothing)
     tor3 = 0.0 * r
     if ti.static(friction):
         vtx = vrx - dx * vnnr * rsqinv
         vty = vry - dy * vnnr * rsqinv
         wr3 = (ri * wi + rj * wj) * rinv
+        # LAMMPS: vtr1 = vt1 - (delz*wr2 - dely*wr3), vtr2 = vt2 - (delx*wr3 - delz*wr1), z terms are 0.
         vtrx = vtx + dy * wr3
         vtry = vty - dx * wr3
         if ti.static(update_history):
             hx = hx + vtrx * dt
             hy = hy + vtry * dt
-        shrmag2 = hx * hx + hy * hy
+        shrmag2 = hx * hx + hy * hy  # LAMMPS tests shrmag = sqrt(.) != 0: the same as shrmag² != 0
         rsht = (hx * dx + hy * dy) * rsqinv
         if ti.static(update_history):
             hx = hx - rsht * dx
             hy = hy - rsht * dy
-        fsx = (-kt) * hx
+        fsx = (-kt) * hx  # = −(k_t ξ) bit for bit: rounding is symmetric in the sign
         fsy = (-kt) * hy
         if ti.static(friction == 2):
-            sx = kt * hx + meff * gamma_t * vtrx
-            sy = kt * hy + meff * gamma_t * vtry
-            for k in ti.static(range(LANES)):  # (a vector's unary minus does not compile)
-                fsx[k] = -sx[k]
-                fsy[k] = -sy[k]
+            fsx = lane_by_lane_neg(kt * hx + meff * gamma_t * vtrx, lanes)
+            fsy = lane_by_lane_neg(kt * hy + meff * gamma_t * vtry, lanes)
         fs2 = fsx * fsx + fsy * fsy
-        ccel_r = ccel * r
-        fn = lanes_of(0.0)
-        for k in ti.static(range(LANES)):
-            fn[k] = mu * ti.abs(ccel_r[k])
-        fsmag = ti.sqrt(fs2)
-        capped = (fs2 > (fn * fn) * (1.0 - 1e-12)) & (fsmag > fn)
-        rescale = capped & (shrmag2 != 0.0)  # capped with ξ = 0 (setup only): F_t = 0 instead
-        scale = fn / fsmag
-        if ti.static(friction == 2):
-            hx = ti.select(rescale, scale * (hx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt, hx)
-            hy = ti.select(rescale, scale * (hy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt, hy)
+        fn = mu * lane_by_lane_abs(ccel * r, lanes)
+        # LAMMPS caps where sqrt(fs²) > fn. Far below the cap (fs² < fn² (1 − 10⁻¹²): sqrt(fs²) < fn by ~10⁴ ulp,
+        # beyond any rounding) that is false, so the sqrt is only needed near or on the cap: the same decision
+        # and the same bits, unless fn² overflows (|F_n| > 1e154) or is subnormal (|F_n| < 1e-154), where this
+        # pre-test decides in both forms. NaN fails both tests, as in LAMMPS.
+        near = fs2 > (fn * fn) * (1.0 - 1e-12)
+        if ti.static(lanes):
+            fsmag = ti.sqrt(fs2)
+            capped = near & (fsmag > fn)
+            rescale = capped & (shrmag2 != 0.0)  # capped with ξ = 0 (setup only): F_t = 0 instead
+            scale = fn / fsmag
+            if ti.static(friction == 2):
+                hx = ti.select(rescale, scale * (hx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt, hx)
+                hy = ti.select(rescale, scale * (hy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt, hy)
+            else:
+                hx = ti.select(rescale, scale * hx, hx)
+                hy = ti.select(rescale, scale * hy, hy)
+            fsx = ti.select(capped, ti.select(rescale, fsx * scale, 0.0), fsx)
+            fsy = ti.select(capped, ti.select(rescale, fsy * scale, 0.0), fsy)
         else:
-            hx = ti.select(rescale, scale * hx, hx)
-            hy = ti.select(rescale, scale * hy, hy)
-        fsx = ti.select(capped, ti.select(rescale, fsx * scale, 0.0), fsx)
-        fsy = ti.select(capped, ti.select(rescale, fsy * scale, 0.0), fsy)
+            if near:
+                fsmag = ti.sqrt(fs2)
+                if fsmag > fn:
+                    if shrmag2 != 0.0:
+                        scale = fn / fsmag
+                        if ti.static(friction == 2):
+                            hx = scale * (hx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt
+                            hy = scale * (hy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt
+                        else:
+                            hx = scale * hx
+                            hy = scale * hy
+                        fsx = fsx * scale
+                        fsy = fsy * scale
+                    else:
+                        fsx = 0.0
+                        fsy = 0.0
         tor3 = rinv * (dx * fsy - dy * fsx)
-        return dx * ccel + fsx, dy * ccel + fsy, tor3, hx, hy, rsq
-    return dx * ccel, dy * ccel, tor3, hx, hy, rsq  # (as in pair_force: no F_t to add)
+        fx = dx * ccel + fsx
+        fy = dy * ccel + fsy
+    return fx, fy, tor3, hx, hy
 
 
 @ti.func

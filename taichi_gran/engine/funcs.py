@@ -11,7 +11,7 @@ from typing import Any, NamedTuple
 
 import taichi as ti
 
-from .contacts import LANES, ContactLaw, lanes_of, pair_force, pair_force_lanes, plate_force
+from .contacts import LANES, ContactLaw, lanes_of, pair_force, pair_law, plate_force
 from .model import box_lengths, candidate_skin, contact_law, max_overlap, plate_law, skin
 from .neighbours import build_half_list, gather_candidates, min_image
 from .status import (ERR_NONE, ERR_NONFINITE, ERR_OVERFLOW, ERR_OVERLAP, ERR_SPEED, ST_ERR_PARTICLE, ST_ERR_STEP,
@@ -149,7 +149,7 @@ def contact_force(c, p: ti.template(), nl: ti.template(), pairs: ti.template(), 
 @ti.func
 def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template(), law: ti.template(),
                    update_history: ti.template(), terms: ti.template()):
-    """The pair law for touching pairs c0 .. c0 + LANES − 1 of the compact list (:func:`pair_force_lanes`),
+    """The pair law for touching pairs c0 .. c0 + LANES − 1 of the compact list (:func:`~.contacts.pair_law` in lanes),
     as LANES :class:`TouchingPair` tuples: each the bits :func:`contact_force` gives for it."""
     owner, entry, partner = lanes_of(0), lanes_of(0), lanes_of(0)
     dx, dy, vrx, vry = lanes_of(0.0), lanes_of(0.0), lanes_of(0.0), lanes_of(0.0)
@@ -173,8 +173,9 @@ def contact_forces(c0, p: ti.template(), nl: ti.template(), pairs: ti.template()
             wj[k] = p.w[j]
             hx[k] = pairs.touching_hist[2 * c]
             hy[k] = pairs.touching_hist[2 * c + 1]
-    fx, fy, tor3, hx, hy, rsq = pair_force_lanes(dx, dy, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law,
-                                                 update_history, terms.friction)
+    rsq = dx * dx + dy * dy  # the same operations as in pass 1: the same bits
+    fx, fy, tor3, hx, hy = pair_law(dx, dy, rsq, vrx, vry, wi, wj, ri, rj, meff, hx, hy, law, update_history,
+                                    terms.friction, LANES)
     return ti.static([TouchingPair(i=owner[k], e=entry[k], j=partner[k], ri=ri[k], rj=rj[k], rsq=rsq[k], F=vec2(fx[k], fy[k]),
                                    tor3=tor3[k], hist=vec2(hx[k], hy[k])) for k in range(LANES)])
 
@@ -411,7 +412,13 @@ def rebuild_list(p: ti.template(), m: ti.template(), nl: ti.template(), grid: ti
     """Rebuild the half list and count it in the stats block at ``sb``; on overflow record the
     capacity needed and return 1."""
     lx, ly = box_lengths(m)
-    needed = build_half_list(p, nl, grid, lx, ly, skin(m))
+    return record_list_build(stats, sb, step, build_half_list(p, nl, grid, lx, ly, skin(m)))
+
+
+@ti.func
+def record_list_build(stats: ti.template(), sb, step, needed) -> ti.i32:
+    """Count a list build at ``step`` in the stats block at ``sb``, or, where it needed a larger table
+    (``needed`` > 0, the capacity it needed), record the overflow instead. Returns 1 on overflow."""
     overflow = 0
     if needed > 0:
         stats[sb + ST_ERROR] = ERR_OVERFLOW

@@ -43,12 +43,11 @@ import taichi as ti
 from .._taichi import available_cpus
 from ..scene import SceneError
 from .base import Engine, LaunchAborted
-from .funcs import advance_particles, gather, kick_range, pair_forces, store_tracers
+from .funcs import advance_particles, gather, kick_range, pair_forces, record_list_build, store_tracers
 from .model import box_lengths, drive_force, skin, step_limits
 from .neighbours import carry_history, commit_list, min_image, new_list_of, sort_into_cells, wrap_particle
 from .serial import SerialEngine
-from .status import (ERR_NONE, ERR_OVERFLOW, N_SLOTS, ST_ERR_STEP, ST_ERROR, ST_NEEDED, ST_REBUILDS, ST_STEPS, Status,
-                     fresh_stats, reset_stats)
+from .status import ERR_NONE, N_SLOTS, ST_ERROR, ST_STEPS, Status, fresh_stats, reset_stats
 from .views import Grid, Model, NeighbourList, PairScratch, Particles, Spill, StepLimits, Tracers
 
 vec2 = ti.math.vec2
@@ -174,8 +173,8 @@ def rebuild_list_together(p: ti.template(), m: ti.template(), nl: ti.template(),
     1. each thread wraps its particles into the box                                      | barrier
     2. thread 0 sorts them into the cells (a counting sort: serial, cheap)                | barrier
     3. each thread builds the new lists of its owners; the longest goes to ``sync``       | barrier
-    4. on overflow thread 0 records it (and all stop); otherwise each thread carries its
-       owners' histories over, commits their lists and models their work (``spill.mark``) | barrier
+    4. thread 0 counts the build or records the overflow (and all stop); otherwise each thread carries
+       its owners' histories over, commits their lists and models their work (``spill.mark``) | barrier
     5. thread 0 cuts the owner ranges at the marks and finds the spill targets           | barrier
 
     Every owner's list is made by the same operations as in the serial build (from the same
@@ -206,13 +205,10 @@ def rebuild_list_together(p: ti.template(), m: ti.template(), nl: ti.template(),
         needed = 0
         for q in range(parts):
             needed = ti.max(needed, spill.sync[SYNC_FLAGS + 2 * parts + q])
-        if needed > nl.capacity:  # every thread sees the same maximum: all stop here together
-            overflow = 1
-            if t == 0:
-                stats[ST_ERROR] = ERR_OVERFLOW
-                stats[ST_NEEDED] = needed
-                stats[ST_ERR_STEP] = step
-        else:
+        overflow = ti.cast(needed > nl.capacity, ti.i32)  # every thread sees the same maximum: all stop together
+        if t == 0:
+            record_list_build(stats, 0, step, needed * overflow)
+        if not overflow:
             for i in range(plo, phi):
                 carry_history(i, nl)  # owner i's entries only: per owner, as well as all carries first
                 commit_list(i, p, nl)
@@ -221,7 +217,6 @@ def rebuild_list_together(p: ti.template(), m: ti.template(), nl: ti.template(),
         arrived += parts
         aborted |= barrier(spill.sync, arrived, spill.spin_limit)
         if not aborted and t == 0:
-            stats[ST_REBUILDS] = stats[ST_REBUILDS] + 1
             cut_at_marks(spill, p.radius.shape[0])
             find_spill_targets(nl, spill, p.radius.shape[0])
         arrived += parts
